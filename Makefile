@@ -1,0 +1,64 @@
+# latpanel: `make demo` runs the main job against the simulated panel, `make test` runs every test.
+# Both install what they need first (Debian packages, the project-local .venv) and are quick when
+# everything is already there.
+SHELL := /bin/bash
+.DEFAULT_GOAL := help
+
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+LATPANEL := $(VENV)/bin/latpanel
+BUILD := build
+
+# Debian packages: host C compiler, ARM cross toolchain and QEMU for the STM32F4 firmware,
+# cmake for the C tests, clang for fuzzing, python3-venv for the virtualenv.
+DEB_PACKAGES := gcc make cmake clang gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm \
+                python3 python3-venv
+
+.PHONY: help setup deb venv test demo bench clean
+
+help:
+	@echo "make demo   run the main job against the simulated panel (no hardware needed)"
+	@echo "make test   run every test"
+	@echo "make bench  run the benchmarks"
+	@echo "make setup  install Debian packages and the .venv only"
+
+setup: deb venv
+
+deb:
+	@missing=$$(for p in $(DEB_PACKAGES); do \
+	    dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q "install ok installed" || echo $$p; done); \
+	if [ -n "$$missing" ]; then \
+	  echo "installing Debian packages:" $$missing; \
+	  if [ "$$(id -u)" = 0 ]; then sudo=; elif command -v sudo >/dev/null; then sudo=sudo; \
+	  else echo "error: need root (or sudo) to install:" $$missing >&2; exit 1; fi; \
+	  $$sudo apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive $$sudo apt-get install -y -qq --no-install-recommends $$missing; \
+	fi
+
+venv: $(VENV)/.installed
+
+$(VENV)/.installed: pyproject.toml requirements.lock
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --disable-pip-version-check -r requirements.lock
+	$(PY) -m pip install -q --disable-pip-version-check --no-build-isolation --no-deps -e .
+	@touch $@
+
+test: setup
+	$(PY) -m pytest -q
+
+demo: setup
+	@mkdir -p $(BUILD)/demo
+	$(LATPANEL) layout check hw_layouts/quad1024.json
+	$(LATPANEL) layout show hw_layouts/quad1024.json -o $(BUILD)/demo/quad1024.png
+	$(LATPANEL) layout export hw_layouts/quad1024.json --format svg -o $(BUILD)/demo/quad1024-diffuser.svg
+	$(LATPANEL) layout export hw_layouts/quad1024.json --format csv -o $(BUILD)/demo/quad1024-pnp.csv
+	$(LATPANEL) layout export hw_layouts/quad1024.json --format c -o $(BUILD)/demo/quad1024_layout.h
+	$(LATPANEL) lattice show --cells 576 --a 155 -o $(BUILD)/demo/L576-155.png
+	@echo "demo pictures and exports are in $(BUILD)/demo/"
+
+bench: setup
+	@for b in bench/*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
+
+clean:
+	rm -rf $(BUILD)

@@ -1,0 +1,49 @@
+"""The `latpanel` command: argument parsing and the one place where errors become exit statuses.
+
+Subcommand groups live in cli_<group>.py, each with register(subparsers). Heavy modules (numpy,
+OpenCV) are imported inside the handlers, so `latpanel --help` and quick commands start fast.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from . import __version__
+from .errors import RuntimeFailure, UserError
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but usage errors are one line and exit 2 like every other bad input."""
+
+    def error(self, message: str) -> None:  # noqa: D401 - argparse API
+        raise UserError(f"{self.prog}: {message}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import cli_lattice, cli_layout
+
+    parser = _Parser(prog="latpanel", description=__doc__.splitlines()[0] if __doc__ else None)
+    parser.description = "Design, build and drive LED panels on rank-1 lattices."
+    parser.add_argument("--version", action="version", version=f"latpanel {__version__}")
+    groups = parser.add_subparsers(dest="group", metavar="COMMAND", parser_class=_Parser)
+    groups.required = True
+    cli_lattice.register(groups)
+    cli_layout.register(groups)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        return int(args.handler(args) or 0)
+    except UserError as exc:
+        print(f"latpanel: error: {exc}", file=sys.stderr)
+        return exc.exit_status
+    except RuntimeFailure as exc:
+        print(f"latpanel: error: {exc}", file=sys.stderr)
+        return exc.exit_status
+    except KeyboardInterrupt:
+        print("latpanel: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 1

@@ -1,0 +1,26 @@
+"""Each benchmark runs on a tiny size and prints the documented JSON record (nothing is timed here)."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+BENCH = Path(__file__).resolve().parent.parent / "bench"
+TINY = {"lattice_search.py": ["--cells", "256", "--general-cells", "64"]}
+
+
+def test_every_benchmark_has_a_smoke_size():
+    assert {p.name for p in BENCH.glob("*.py") if p.name != "benchlib.py"} == set(TINY)
+
+
+@pytest.mark.parametrize("script", sorted(TINY))
+def test_benchmark_prints_figure_reference_and_ratio(script):
+    out = subprocess.run([sys.executable, str(BENCH / script), "--json", *TINY[script]],
+                         capture_output=True, text=True, check=True)
+    records = json.loads(out.stdout)
+    records = records if isinstance(records, list) else [records]
+    for r in records:
+        assert set(r) == {"name", "value", "unit", "reference", "reference_value", "ratio"}
+        assert r["value"] > 0 and r["reference_value"] > 0
+        assert r["ratio"] > 0
