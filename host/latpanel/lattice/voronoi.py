@@ -15,12 +15,13 @@ from .norm import SQUARE, Aspect
 Point = tuple[Fraction, Fraction]
 
 
-def _clip(poly: list[Point], v, aspect: Aspect) -> list[Point]:
-    """Sutherland-Hodgman: keep the part of poly with <p, v> <= |v|^2 / 2 (weighted)."""
+def clip_halfplane(poly: list[Point], v, aspect: Aspect = SQUARE, centre=(0, 0)) -> list[Point]:
+    """Sutherland-Hodgman, exactly: the part of poly closer to centre than to centre + v (weighted)."""
+    wx, wy = aspect.w2 * v[0], aspect.h2 * v[1]
     limit = Fraction(aspect.q(v), 2)
 
     def side(p: Point) -> Fraction:
-        return aspect.w2 * p[0] * v[0] + aspect.h2 * p[1] * v[1] - limit
+        return wx * (p[0] - centre[0]) + wy * (p[1] - centre[1]) - limit
 
     out: list[Point] = []
     for k, p in enumerate(poly):
@@ -31,9 +32,8 @@ def _clip(poly: list[Point], v, aspect: Aspect) -> list[Point]:
         if (sp < 0 < sq) or (sq < 0 < sp):
             t = sp / (sp - sq)
             out.append((p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1])))
-    # drop repeated vertices (a relevant vector whose half plane only touches the cell)
-    dedup = [p for k, p in enumerate(out) if p != out[k - 1]] if len(out) > 1 else out
-    return dedup
+    # drop repeated vertices (a half plane that only touches the polygon)
+    return [p for k, p in enumerate(out) if p != out[k - 1]] if len(out) > 1 else out
 
 
 def voronoi_cell(b1, b2, aspect: Aspect = SQUARE) -> list[Point]:
@@ -43,7 +43,7 @@ def voronoi_cell(b1, b2, aspect: Aspect = SQUARE) -> list[Point]:
     d = (b2[0] - b1[0], b2[1] - b1[1])
     for v in (b1, b2, d):
         for s in (1, -1):
-            poly = _clip(poly, (s * v[0], s * v[1]), aspect)
+            poly = clip_halfplane(poly, (s * v[0], s * v[1]), aspect)
     return poly
 
 

@@ -1,0 +1,91 @@
+"""Structural validation against hw_layouts/schema/layout.schema.json, with messages `PATH: message`.
+
+jsonschema's own messages are long and name schema internals; each keyword the schema uses gets a
+short message about the document instead. "integer" is strict: 256.0 and true are not integers.
+"""
+from __future__ import annotations
+
+import json
+from functools import lru_cache
+from pathlib import Path
+
+from .jsonpath import format_path
+
+SCHEMA_PATH = Path(__file__).resolve().parents[3] / "hw_layouts" / "schema" / "layout.schema.json"
+
+_TYPE_NAMES = {
+    "object": "an object", "array": "an array", "string": "a string", "integer": "an integer",
+    "number": "a number", "boolean": "a boolean", "null": "null",
+}
+
+
+@lru_cache(maxsize=1)
+def validator():
+    from jsonschema import Draft202012Validator, validators
+
+    def strict_int(_checker, value) -> bool:
+        return isinstance(value, int) and not isinstance(value, bool)
+
+    checker = Draft202012Validator.TYPE_CHECKER.redefine("integer", strict_int)
+    cls = validators.extend(Draft202012Validator, type_checker=checker)
+    return cls(json.loads(SCHEMA_PATH.read_text(encoding="utf-8")))
+
+
+def show(value) -> str:
+    """A value as it looks in the document, shortened."""
+    text = json.dumps(value, ensure_ascii=False)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _range(schema: dict) -> str:
+    lo = schema.get("minimum", schema.get("exclusiveMinimum"))
+    hi = schema.get("maximum", schema.get("exclusiveMaximum"))
+    if hi is None:
+        return f"must be greater than {lo}" if "exclusiveMinimum" in schema else f"must be at least {lo}"
+    if lo is None:
+        return f"must be less than {hi}" if "exclusiveMaximum" in schema else f"must be at most {hi}"
+    left = "(" if "exclusiveMinimum" in schema else "["
+    right = ")" if "exclusiveMaximum" in schema else "]"
+    return f"is outside {left}{lo}, {hi}{right}"
+
+
+def _messages(error) -> list[str]:
+    value, schema, kw = error.instance, error.schema, error.validator
+    if kw == "additionalProperties":
+        return [f"unknown key {k!r}" for k in value if k not in schema.get("properties", {})]
+    if kw == "required":
+        # jsonschema reports each missing key separately; schema_problems drops the repeats
+        return [f"missing key {k!r}" for k in error.validator_value if k not in value]
+    if kw == "type":
+        want = error.validator_value
+        names = " or ".join(_TYPE_NAMES[t] for t in (want if isinstance(want, list) else [want]))
+        return [f"expected {names}, got {show(value)}"]
+    if kw == "enum":
+        return [f"{show(value)} is not one of {', '.join(show(a) for a in error.validator_value)}"]
+    if kw == "const":
+        return [f"expected {show(error.validator_value)}, got {show(value)}"]
+    if kw in ("minimum", "maximum", "exclusiveMinimum", "exclusiveMaximum"):
+        return [f"{show(value)} {_range(schema)}"]
+    if kw in ("minItems", "maxItems"):
+        lo, hi = schema.get("minItems"), schema.get("maxItems")
+        want = f"exactly {lo}" if lo == hi else (f"at least {lo}" if kw == "minItems" else f"at most {hi}")
+        return [f"expected {want} items, got {len(value)}"]
+    if kw in ("minProperties", "maxProperties"):
+        return [f"needs exactly one of {', '.join(repr(k) for k in schema['properties'])}, got {len(value)}"]
+    if kw == "pattern":
+        return [f"{show(value)} does not match {error.validator_value}"]
+    return [error.message]
+
+
+def schema_problems(document) -> list[str]:
+    """Every structural problem of the document, `PATH: message`, sorted by path."""
+    problems: dict[str, None] = {}  # ordered set
+    errors = sorted(validator().iter_errors(document), key=lambda e: [_sort_key(p) for p in e.absolute_path])
+    for error in errors:
+        for message in _messages(error):
+            problems[f"{format_path(error.absolute_path)}: {message}"] = None
+    return list(problems)
+
+
+def _sort_key(part):
+    return (0, part, "") if isinstance(part, int) else (1, 0, part)
