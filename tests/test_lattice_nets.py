@@ -48,6 +48,15 @@ def test_checker_agrees_with_the_definition():
     assert is_net(xs, ys, 16, 2, 3, 1) == brute_is_net(xs, ys, 16, 2, 3, 1)
 
 
+def test_fast_shift_search_agrees_with_the_checker_on_every_shift():
+    for b in range(2, 8):
+        n = b * b
+        for a in range(n):
+            every = [(s1, s2) for s2 in range(b) for s1 in range(b)
+                     if is_net(*shifted_points(n, (1, a), (s1, s2)), n, b, 2)]
+            assert net_shifts(b, a) == every, (b, a)
+
+
 def test_unshifted_lattice_is_not_a_net_and_wrong_counts_fail():
     assert not is_net(*shifted_points(25, (1, 7), (0, 0)), 25, 5, 2)
     assert not is_net([0, 1, 2], [0, 1, 2], 4, 2, 2)

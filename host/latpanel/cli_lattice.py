@@ -8,6 +8,7 @@ from fractions import Fraction
 from .errors import UserError
 
 MAX_SEARCH_CELLS = 1 << 26  # the Korobov search holds n/2 int64 values per array: ~0.5 GB here
+MAX_NET_BASE = 128  # about 20 s here
 
 
 def parse_aspect(text: str):
@@ -132,9 +133,12 @@ def cmd_net(args) -> int:
 
     if args.base < 2:
         raise UserError(f"--base {args.base}: a net needs base 2 or more")
-    if args.base > 256:
-        raise UserError(f"--base {args.base}: limited to 256 (n = b^2 points)")
-    result = net_search(args.base)
+    if args.base > MAX_NET_BASE:
+        raise UserError(f"--base {args.base}: limited to {MAX_NET_BASE} (the search is O(b^3) per candidate)")
+    from .progress import Progress
+
+    with Progress(f"(0,2,2)-net search b={args.base}") as progress:
+        result = net_search(args.base, progress)
     if result is None:
         raise UserError(f"no shifted Korobov lattice with n = {args.base ** 2} is a (0,2,2)-net")
     shift = tuple(Fraction(s, result.n) for s in result.shift)

@@ -7,6 +7,7 @@ Points are given exactly as integer numerators over a common denominator n. A po
 from __future__ import annotations
 
 from dataclasses import dataclass
+from math import gcd
 from typing import Optional
 
 import numpy as np
@@ -42,16 +43,35 @@ def shifted_points(n: int, g, shift) -> tuple[np.ndarray, np.ndarray]:
     return (i * g[0] + shift[0]) % n, (i * g[1] + shift[1]) % n
 
 
-def net_shifts(b: int, a: int) -> list[tuple[int, int]]:
-    """Every integer shift s in [0, b)^2 that turns L(b^2, (1, a)) + s/n into a (0, 2, 2)-net."""
+def net_offsets(b: int, a: int) -> np.ndarray:
+    """Which offsets c in [0, n) make {(j, (j*a + c) mod n)} a (0, 2, 2)-net in base b (n = b^2).
+
+    A shift (s1, s2) gives the same point set as the offset c = s2 - s1*a (reindex j = i + s1), so
+    nets are decided per offset. With gcd(a, n) = 1 the one-dimensional intervals (width 1/n) hold one
+    point each whatever the offset, so only the b x b boxes remain: column u holds the points
+    j = u*b + v, v < b, whose rows ((t + v*a) mod n) // b, with t = (u*b*a + c) mod n, must be all b
+    rows. `fits[t]` decides that once per t; an offset is good when every column's t fits. O(b^3).
+    """
     n = b * b
-    found = []
-    for s2 in range(b):
-        for s1 in range(b):
-            xs, ys = shifted_points(n, (1, a), (s1, s2))
-            if is_net(xs, ys, n, b, 2):
-                found.append((s1, s2))
-    return found
+    if gcd(a, n) != 1:
+        return np.zeros(n, dtype=bool)
+    t = np.arange(n, dtype=np.int64)
+    v = np.arange(b, dtype=np.int64)
+    rows = ((t[:, None] + v[None, :] * a) % n) // b  # (t, v)
+    hits = np.bincount((t[:, None] * b + rows).ravel(), minlength=n * b).reshape(n, b)
+    fits = (hits == 1).all(axis=1)
+    u = np.arange(b, dtype=np.int64)
+    return fits[(u[:, None] * b * a + t[None, :]) % n].all(axis=0)
+
+
+def net_shifts(b: int, a: int) -> list[tuple[int, int]]:
+    """The integer shifts s in [0, b)^2, in the order s2 then s1, that make L(b^2, (1, a)) + s/n a
+    (0, 2, 2)-net."""
+    n = b * b
+    good = net_offsets(b, a)
+    s1, s2 = np.meshgrid(np.arange(b), np.arange(b))  # row-major: s2 outer, s1 inner
+    ok = good[(s2 - s1 * a) % n]
+    return [(int(x), int(y)) for x, y in zip(s1[ok], s2[ok])]
 
 
 @dataclass(frozen=True)
@@ -63,18 +83,23 @@ class NetResult:
     min_dist2: int
 
 
-def net_search(b: int) -> Optional[NetResult]:
+def net_search(b: int, progress=None) -> Optional[NetResult]:
     """The max-min-distance Korobov lattice with n = b^2 that a shift makes a (0, 2, 2)-net.
 
     Candidates are tried in order of decreasing minimum distance (smallest a first among ties); the
-    first with a valid shift wins, with the first valid shift in the order s2, then s1.
+    first with a valid shift wins, with the first valid shift in the order s2, then s1. The winner is
+    confirmed by the general checker is_net.
     """
     if b < 2:
         raise ValueError(f"base b = {b} must be at least 2")
     n = b * b
     d2 = korobov_min_dist2(n, SQUARE)
-    for a in sorted(range(1, n), key=lambda a: (-int(d2[a]), a)):
+    candidates = sorted((a for a in range(1, n) if gcd(a, n) == 1), key=lambda a: (-int(d2[a]), a))
+    for k, a in enumerate(candidates):
+        if progress:
+            progress(k, len(candidates))
         shifts = net_shifts(b, a)
         if shifts:
+            assert is_net(*shifted_points(n, (1, a), shifts[0]), n, b, 2), (b, a, shifts[0])
             return NetResult(b, n, a, shifts[0], int(d2[a]))
     return None
