@@ -4,7 +4,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from fractions import Fraction
 from functools import cached_property
-from math import sqrt
+from math import gcd, sqrt
 
 import numpy as np
 
@@ -91,8 +91,6 @@ class Rank1Lattice:
         The unshifted coordinates along an axis are the multiples of d/n with d = gcd(g_k, n), so
         the box spans [0, 1 - d/n] and the centring shift is d / (2n).
         """
-        from math import gcd
-
         return tuple(Fraction(gcd(gk, self.n) if gk else self.n, 2 * self.n) for gk in self.g)
 
     def report(self, family: str | None = None) -> dict:
