@@ -11,11 +11,14 @@ LATPANEL := $(VENV)/bin/latpanel
 BUILD := build
 
 # Debian packages: host C compiler, ARM cross toolchain and QEMU for the STM32F4 firmware,
-# cmake for the C tests, clang for fuzzing, python3-venv for the virtualenv.
-DEB_PACKAGES := gcc make cmake clang gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm \
+# cmake for the C tests, clang and its sanitizer runtimes for fuzzing, python3-venv for the virtualenv.
+DEB_PACKAGES := gcc make cmake clang libclang-rt-14-dev gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm \
                 python3 python3-venv
 
-.PHONY: help setup deb venv test demo bench clean
+.PHONY: help setup deb venv test pytest demo bench clean
+
+# C codec tests (ctest) and the fuzz run: targets `ctest` and `fuzz`
+include firmware/tests.mk
 
 help:
 	@echo "make demo   run the main job against the simulated panel (no hardware needed)"
@@ -46,6 +49,8 @@ $(VENV)/.installed: pyproject.toml requirements.lock
 
 test: setup
 	$(PY) -m pytest -q
+	$(MAKE) --no-print-directory ctest
+	$(MAKE) --no-print-directory fuzz
 
 demo: setup
 	@mkdir -p $(BUILD)/demo

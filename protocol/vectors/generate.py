@@ -1,0 +1,304 @@
+#!/usr/bin/env python3
+"""Writes protocol/vectors/*.json from the byte tables of protocol/SPEC.md.
+
+This is the spec as code, kept deliberately independent of both codecs: its own COBS, its own
+struct layouts, only the standard library (zlib for CRC-32). The host codec (Python) and the
+firmware codec (C) are each tested against the JSON it writes; a test checks that the committed
+JSON is exactly what this script produces, so the vectors cannot drift from it.
+
+    python3 protocol/vectors/generate.py          # rewrite the JSON files
+    python3 protocol/vectors/generate.py --check  # exit 1 if they differ
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import struct
+import sys
+import zlib
+from pathlib import Path
+
+PROTOCOL_VERSION = 1
+HERE = Path(__file__).resolve().parent
+HEADER = "<BH"  # type, seq
+MIN_PACKET = 3 + 4  # header + CRC-32
+
+# name: (type, direction, [(field, struct code)], trailing variable part or None)
+# Trailing parts: "bytes" (raw bytes to the end), "u16[]" (little-endian uint16 to the end).
+MESSAGES = {
+    "HELLO": (0x01, "host", [("host_version", "B")], None),
+    "PING": (0x02, "host", [], "bytes"),
+    "GET_STATS": (0x03, "host", [], None),
+    "FRAME_DATA": (0x10, "host", [("frame_id", "H"), ("format", "B"), ("offset", "I")], "bytes"),
+    "PRESENT": (0x11, "host", [("frame_id", "H"), ("cells", "I"), ("frame_crc", "I")], None),
+    "SET_BRIGHTNESS": (0x20, "host", [("brightness", "B")], None),
+    "SET_LUT": (0x21, "host", [("channel", "B"), ("first", "B")], "u16[]"),
+    "SET_POWER_LIMIT": (0x22, "host", [("budget_ma", "I")], None),
+    "SET_BLANK_TIMEOUT": (0x23, "host", [("timeout_ms", "I")], None),
+    "SET_SCAN": (0x24, "host", [("bit_depth", "B"), ("dither", "B"), ("lsb_ns", "H"), ("blank_ns", "H")], None),
+    "TEST_PATTERN": (0x25, "host", [("pattern", "B"), ("r", "B"), ("g", "B"), ("b", "B"),
+                                    ("period_ms", "H"), ("cell", "I")], None),
+    "INFO": (0x81, "device", [("protocol_version", "B"), ("flags", "B"), ("board_id", "H"),
+                              ("firmware_version", "I"), ("layout_id", "I"), ("cells_per_module", "I"),
+                              ("module_count", "H"), ("max_payload", "H"), ("frame_buffers", "B"),
+                              ("pixel_formats", "B"), ("max_bit_depth", "B"), ("channels", "B")], None),
+    "PONG": (0x82, "device", [], "bytes"),
+    "STATS": (0x83, "device", [("frames_received", "I"), ("frames_shown", "I"), ("frames_dropped", "I"),
+                               ("crc_errors", "I"), ("frame_crc_errors", "I"), ("framing_errors", "I"),
+                               ("naks_sent", "I"), ("refresh_hz_x100", "I"), ("uptime_ms", "I"),
+                               ("shown_frame_id", "H"), ("shown_frame_crc", "I"), ("bit_depth", "B"),
+                               ("brightness", "B"), ("credits", "B"), ("flags", "B")], None),
+    "ACK": (0x90, "device", [("acked_seq", "H"), ("acked_type", "B"), ("credits", "B"), ("frame_id", "H")], None),
+    "NAK": (0x91, "device", [("acked_seq", "H"), ("acked_type", "B"), ("error", "B"), ("credits", "B"),
+                             ("frame_id", "H")], None),
+    "CREDIT": (0x92, "device", [("last_seq", "H"), ("credits", "B"), ("shown_frame_id", "H"),
+                                ("shown_frame_crc", "I")], None),
+}
+ERRORS = {"BAD_CRC": 1, "FRAMING": 2, "OVERSIZE": 3, "SHORT": 4, "UNKNOWN_TYPE": 5, "BAD_LENGTH": 6,
+          "BAD_VALUE": 7, "UNSUPPORTED_FORMAT": 8, "BAD_OFFSET": 9, "NOT_READY": 10,
+          "FRAME_INCOMPLETE": 11, "FRAME_CRC": 12, "BAD_VERSION": 13}
+PIXEL_FORMATS = {"RGB888": 1, "RGB565": 2}
+PATTERNS = {"OFF": 0, "SOLID": 1, "WALK": 2, "SCAN_LINES": 3, "MODULES": 4, "INDEX_GRADIENT": 5}
+
+
+def cobs_encode(data: bytes) -> bytes:
+    out, block = bytearray(), bytearray()
+    for byte in data:
+        if byte == 0:
+            out += bytes([len(block) + 1]) + block
+            block.clear()
+        else:
+            block.append(byte)
+            if len(block) == 254:
+                out += b"\xff" + block
+                block.clear()
+    out += bytes([len(block) + 1]) + block
+    return bytes(out)
+
+
+def max_encoded(max_packet: int) -> int:
+    """The longest COBS encoding of a max_packet-byte packet (without its delimiter)."""
+    return max_packet + 1 + max_packet // 254
+
+
+def cobs_decode(frame: bytes) -> bytes | None:
+    """None when a block runs past the end of the frame."""
+    out, k = bytearray(), 0
+    while k < len(frame):
+        code = frame[k]
+        if k + code > len(frame):
+            return None
+        out += frame[k + 1:k + code]
+        k += code
+        if code != 0xFF and k < len(frame):
+            out.append(0)
+    return bytes(out)
+
+
+def reference_decode(stream: bytes, max_payload: int) -> list[dict]:
+    """SPEC.md's decoder rules, applied frame by frame, to confirm the hand-written expectations."""
+    max_packet = max_payload + MIN_PACKET
+    events = []
+    for frame in stream.split(b"\x00")[:-1]:  # the part after the last delimiter is still pending
+        if not frame:
+            continue
+        if len(frame) > max_encoded(max_packet):
+            events.append({"error": "OVERSIZE"})
+            continue
+        data = cobs_decode(frame)
+        if data is None:
+            events.append({"error": "FRAMING"})
+        elif len(data) > max_packet:
+            events.append({"error": "OVERSIZE"})
+        elif len(data) < MIN_PACKET:
+            events.append({"error": "SHORT"})
+        elif struct.unpack("<I", data[-4:])[0] != zlib.crc32(data[:-4]):
+            events.append({"error": "BAD_CRC"})
+        else:
+            type_, seq = struct.unpack(HEADER, data[:3])
+            events.append({"packet": {"type": type_, "seq": seq, "payload": data[3:-4].hex()}})
+    return events
+
+
+def packet(type_: int, seq: int, payload: bytes) -> bytes:
+    """The decoded packet: header, payload, CRC-32 (little-endian) of header + payload."""
+    body = struct.pack(HEADER, type_, seq) + payload
+    return body + struct.pack("<I", zlib.crc32(body))
+
+
+def wire(type_: int, seq: int, payload: bytes) -> bytes:
+    return cobs_encode(packet(type_, seq, payload)) + b"\x00"
+
+
+def payload_of(name: str, fields: dict) -> bytes:
+    _, _, layout, tail = MESSAGES[name]
+    out = struct.pack("<" + "".join(code for _, code in layout), *(fields[f] for f, _ in layout))
+    if tail == "bytes":
+        out += bytes.fromhex(fields["data"])
+    elif tail == "u16[]":
+        out += struct.pack(f"<{len(fields['values'])}H", *fields["values"])
+    return out
+
+
+def message_vectors() -> list[dict]:
+    frame = bytes(range(1, 13))  # 4 RGB888 cells
+    cases = [
+        ("HELLO", 0, {"host_version": 1}),
+        ("PING", 1, {"data": "0000deadbeef00"}),
+        ("PING", 2, {"data": ""}),
+        ("GET_STATS", 3, {}),
+        ("FRAME_DATA", 4, {"frame_id": 7, "format": 1, "offset": 0, "data": frame.hex()}),
+        ("FRAME_DATA", 5, {"frame_id": 7, "format": 2, "offset": 1020, "data": "1f00e007"}),
+        ("PRESENT", 6, {"frame_id": 7, "cells": 1024, "frame_crc": zlib.crc32(frame)}),
+        ("SET_BRIGHTNESS", 7, {"brightness": 128}),
+        ("SET_LUT", 8, {"channel": 1, "first": 254, "values": [4000, 4095]}),
+        ("SET_LUT", 9, {"channel": 255, "first": 0, "values": []}),
+        ("SET_POWER_LIMIT", 10, {"budget_ma": 4000}),
+        ("SET_BLANK_TIMEOUT", 11, {"timeout_ms": 2500}),
+        ("SET_SCAN", 12, {"bit_depth": 10, "dither": 1, "lsb_ns": 200, "blank_ns": 500}),
+        ("TEST_PATTERN", 13, {"pattern": PATTERNS["WALK"], "r": 255, "g": 255, "b": 255,
+                              "period_ms": 250, "cell": 0}),
+        ("INFO", 0, {"protocol_version": 1, "flags": 1, "board_id": 1, "firmware_version": 0x000100,
+                     "layout_id": 0x0E9EF8AC, "cells_per_module": 256, "module_count": 4,
+                     "max_payload": 1024, "frame_buffers": 3, "pixel_formats": 3, "max_bit_depth": 12,
+                     "channels": 3}),
+        ("PONG", 1, {"data": "0000deadbeef00"}),
+        ("STATS", 2, {"frames_received": 1000, "frames_shown": 990, "frames_dropped": 10, "crc_errors": 2,
+                      "frame_crc_errors": 1, "framing_errors": 3, "naks_sent": 6, "refresh_hz_x100": 120000,
+                      "uptime_ms": 65536000, "shown_frame_id": 65535, "shown_frame_crc": 0xCBF43926,
+                      "bit_depth": 8, "brightness": 255, "credits": 2, "flags": 0}),
+        ("ACK", 3, {"acked_seq": 6, "acked_type": 0x11, "credits": 2, "frame_id": 7}),
+        ("NAK", 4, {"acked_seq": 5, "acked_type": 0x10, "error": ERRORS["BAD_OFFSET"], "credits": 3,
+                    "frame_id": 7}),
+        ("NAK", 5, {"acked_seq": 0, "acked_type": 0, "error": ERRORS["BAD_CRC"], "credits": 3,
+                    "frame_id": 0xFFFF}),
+        ("CREDIT", 6, {"last_seq": 6, "credits": 3, "shown_frame_id": 7, "shown_frame_crc": zlib.crc32(frame)}),
+        # sequence numbers wrap at 65536; payload bytes 0x00 and runs of 254+ non-zero bytes
+        ("PING", 0xFFFF, {"data": "00" * 3 + "ab" * 300}),
+    ]
+    out = []
+    for name, seq, fields in cases:
+        type_, direction, _, _ = MESSAGES[name]
+        payload = payload_of(name, fields)
+        out.append({"name": name, "type": type_, "direction": direction, "seq": seq, "fields": fields,
+                    "payload": payload.hex(), "packet": packet(type_, seq, payload).hex(),
+                    "wire": wire(type_, seq, payload).hex()})
+    return out
+
+
+def stream_vectors() -> list[dict]:
+    """Byte streams and the exact decoder results (written by hand, confirmed by reference_decode)."""
+    return small_decoder_streams() + large_decoder_streams()
+
+
+def large_decoder_streams() -> list[dict]:
+    """max_payload = 300: past 254 bytes a packet of zeros can encode within the bound yet decode
+    one byte too long, so the decoded-length check is reached."""
+    max_payload = 300
+    ok = wire(0x10, 9, b"\x00" * max_payload)
+    zeros_too_long = wire(0x10, 10, b"\x00" * (max_payload + 1))
+    assert len(zeros_too_long) - 1 <= max_encoded(max_payload + MIN_PACKET)
+    streams = [
+        ("zeros of exactly max_payload", ok, [{"packet": {"type": 0x10, "seq": 9, "payload": "00" * max_payload}}]),
+        ("one byte too long once decoded, though within the encoded bound", zeros_too_long + ok,
+         [{"error": "OVERSIZE"}, {"packet": {"type": 0x10, "seq": 9, "payload": "00" * max_payload}}]),
+    ]
+    return _streams(streams, max_payload)
+
+
+def _streams(streams, max_payload: int) -> list[dict]:
+    out = []
+    for name, data, expect in streams:
+        got = reference_decode(data, max_payload)
+        assert got == expect, f"{name}: expected {expect}, reference decoder gives {got}"
+        out.append({"name": name, "max_payload": max_payload, "max_packet": max_payload + MIN_PACKET,
+                    "input": data.hex(), "expect": expect})
+    return out
+
+
+def small_decoder_streams() -> list[dict]:
+    max_payload = 32
+    ping = wire(0x02, 1, b"hi")
+    pong = wire(0x82, 2, b"")
+    ev_ping = {"packet": {"type": 0x02, "seq": 1, "payload": b"hi".hex()}}
+    ev_pong = {"packet": {"type": 0x82, "seq": 2, "payload": ""}}
+
+    def corrupt(data: bytes, index: int, mask: int) -> bytes:
+        b = bytearray(data)
+        b[index] ^= mask
+        return bytes(b)
+
+    full = wire(0x02, 3, b"\x55" * max_payload)
+    too_long = wire(0x02, 4, b"\x55" * (max_payload + 1))
+    bad_crc_packet = packet(0x02, 1, b"hi")
+    bad_crc_packet = bad_crc_packet[:-1] + bytes([bad_crc_packet[-1] ^ 0x01])
+    streams = [
+        ("one packet", ping, [ev_ping]),
+        ("two packets back to back", ping + pong, [ev_ping, ev_pong]),
+        ("repeated delimiters are ignored", b"\x00\x00" + ping + b"\x00\x00\x00" + pong, [ev_ping, ev_pong]),
+        ("garbage before a packet is one error, then resync",
+         b"\x13\x37\xc0\xff\xee\x00" + ping, [{"error": "FRAMING"}, ev_ping]),
+        ("garbage that is valid COBS but too short", b"\x03\x11\x22\x00" + ping, [{"error": "SHORT"}, ev_ping]),
+        ("a bit flip in the payload fails the CRC", corrupt(ping, 4, 0x10) + pong, [{"error": "BAD_CRC"}, ev_pong]),
+        ("a bit flip in a COBS code byte that runs past the end", corrupt(ping, 0, 0x40) + pong,
+         [{"error": "FRAMING"}, ev_pong]),
+        ("a bit flip in a COBS code byte that still parses", corrupt(ping, 0, 0x02) + pong,
+         [{"error": "BAD_CRC"}, ev_pong]),
+        ("a flipped CRC byte", cobs_encode(bad_crc_packet) + b"\x00" + pong, [{"error": "BAD_CRC"}, ev_pong]),
+        ("a bit flip that makes a zero splits the packet",
+         ping[:3] + b"\x00" + ping[4:] + pong, [{"error": "SHORT"}, {"error": "FRAMING"}, ev_pong]),
+        ("a truncated packet swallows the next one", ping[:-4] + pong, [{"error": "BAD_CRC"}]),
+        ("a truncated packet then a flush delimiter", ping[:-4] + b"\x00" + pong,
+         [{"error": "FRAMING"}, ev_pong]),
+        ("a packet of exactly max_payload", full,
+         [{"packet": {"type": 0x02, "seq": 3, "payload": "55" * max_payload}}]),
+        ("one byte over max_payload is oversize", too_long + ping, [{"error": "OVERSIZE"}, ev_ping]),
+        ("a long run without delimiter is oversize once", b"\x41" * 500 + b"\x00" + ping,
+         [{"error": "OVERSIZE"}, ev_ping]),
+        ("a stream ending mid-packet yields nothing yet", ping + pong[:-1], [ev_ping]),
+        ("a lone zero-length COBS block", b"\x01\x00" + ping, [{"error": "SHORT"}, ev_ping]),
+    ]
+    return _streams(streams, max_payload)
+
+
+def hid_vectors() -> list[dict]:
+    """The byte stream carried in 64-byte HID reports: [count, count stream bytes, zero padding]."""
+    stream = wire(0x02, 1, bytes(range(1, 101)))  # 100-byte payload: 110 stream bytes
+    reports = []
+    for k in range(0, len(stream), 63):
+        chunk = stream[k:k + 63]
+        reports.append((bytes([len(chunk)]) + chunk).ljust(64, b"\x00").hex())
+    return [{"name": "a 110-byte stream in two reports", "stream": stream.hex(), "reports": reports}]
+
+
+def document() -> dict[str, dict]:
+    constants = {"protocol_version": PROTOCOL_VERSION, "header": "type u8, seq u16 LE",
+                 "min_packet": MIN_PACKET,
+                 "types": {name: t for name, (t, _, _, _) in MESSAGES.items()},
+                 "errors": ERRORS, "pixel_formats": PIXEL_FORMATS, "patterns": PATTERNS,
+                 "reserved_update_types": {"host": [0x30, 0x3F], "device": [0xB0, 0xBF]}}
+    return {"constants.json": constants, "messages.json": {"messages": message_vectors()},
+            "streams.json": {"streams": stream_vectors()}, "hid.json": {"reports": hid_vectors()}}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--check", action="store_true", help="compare instead of writing")
+    args = ap.parse_args()
+    stale = []
+    for name, doc in document().items():
+        text = json.dumps(doc, indent=1) + "\n"
+        path = HERE / name
+        if args.check:
+            if not path.exists() or path.read_text() != text:
+                stale.append(name)
+        else:
+            path.write_text(text)
+    if stale:
+        print(f"stale vectors: {', '.join(stale)} (run protocol/vectors/generate.py)", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
