@@ -47,10 +47,11 @@ $(VENV)/.installed: pyproject.toml requirements.lock
 	$(PY) -m pip install -q --disable-pip-version-check --no-build-isolation --no-deps -e .
 	@touch $@
 
+# C tests and the fuzz run first, pytest last: its summary closes the output.
 test: setup
-	$(PY) -m pytest -q
 	$(MAKE) --no-print-directory ctest
 	$(MAKE) --no-print-directory fuzz
+	$(PY) -m pytest -q
 
 demo: setup
 	@mkdir -p $(BUILD)/demo

@@ -218,6 +218,7 @@ def _streams(streams, max_payload: int) -> list[dict]:
 
 def small_decoder_streams() -> list[dict]:
     max_payload = 32
+    max_packet = max_payload + MIN_PACKET
     ping = wire(0x02, 1, b"hi")
     pong = wire(0x82, 2, b"")
     ev_ping = {"packet": {"type": 0x02, "seq": 1, "payload": b"hi".hex()}}
@@ -257,18 +258,68 @@ def small_decoder_streams() -> list[dict]:
          [{"error": "OVERSIZE"}, ev_ping]),
         ("a stream ending mid-packet yields nothing yet", ping + pong[:-1], [ev_ping]),
         ("a lone zero-length COBS block", b"\x01\x00" + ping, [{"error": "SHORT"}, ev_ping]),
+        ("a 6-byte packet whose last 4 bytes are a valid CRC is still short",
+         cobs_encode(b"\x02\x01" + struct.pack("<I", zlib.crc32(b"\x02\x01"))) + b"\x00" + ping,
+         [{"error": "SHORT"}, ev_ping]),
+        ("invalid COBS exactly at the encoded bound is a framing error",
+         b"\xff" + b"\x41" * (max_encoded(max_packet) - 1) + b"\x00" + ping, [{"error": "FRAMING"}, ev_ping]),
+        ("invalid COBS one byte over the encoded bound is oversize",
+         b"\xff" + b"\x41" * max_encoded(max_packet) + b"\x00" + ping, [{"error": "OVERSIZE"}, ev_ping]),
     ]
     return _streams(streams, max_payload)
 
 
 def hid_vectors() -> list[dict]:
     """The byte stream carried in 64-byte HID reports: [count, count stream bytes, zero padding]."""
-    stream = wire(0x02, 1, bytes(range(1, 101)))  # 100-byte payload: 110 stream bytes
-    reports = []
-    for k in range(0, len(stream), 63):
-        chunk = stream[k:k + 63]
-        reports.append((bytes([len(chunk)]) + chunk).ljust(64, b"\x00").hex())
-    return [{"name": "a 110-byte stream in two reports", "stream": stream.hex(), "reports": reports}]
+    stream = wire(0x02, 1, bytes(range(1, 101)))  # 100-byte payload: 109 stream bytes
+    return [{"name": "a 109-byte stream in two reports", "stream": stream.hex(),
+             "reports": [r.hex() for r in to_reports(stream)]}]
+
+
+def to_reports(stream: bytes) -> list[bytes]:
+    return [(bytes([len(stream[k:k + 63])]) + stream[k:k + 63]).ljust(64, b"\x00")
+            for k in range(0, len(stream), 63)]
+
+
+def reference_hid_decode(reports: list[bytes], max_payload: int) -> list[dict]:
+    """A report whose count exceeds 63 drops the partial frame and counts one FRAMING."""
+    events, pending = [], b""
+    for report in reports:
+        if report[0] > 63:
+            events.append({"error": "FRAMING"})
+            pending = b""
+            continue
+        pending += report[1:1 + report[0]]
+        done = pending.rfind(b"\x00") + 1
+        events += reference_decode(pending[:done], max_payload)
+        pending = pending[done:]
+    return events
+
+
+def hid_stream_vectors() -> list[dict]:
+    """Report sequences, including bad reports, with the exact decoder results."""
+    max_payload = 32
+    ping, pong = wire(0x02, 1, b"hi"), wire(0x82, 2, b"")
+    ev_ping = {"packet": {"type": 0x02, "seq": 1, "payload": b"hi".hex()}}
+    ev_pong = {"packet": {"type": 0x82, "seq": 2, "payload": ""}}
+    bad = bytes([64]) + b"\x01" * 63
+    keep_alive = bytes(64)
+    cases = [
+        ("packets split across reports", to_reports(ping[:5]) + to_reports(ping[5:] + pong), [ev_ping, ev_pong]),
+        ("a keep-alive report carries nothing", to_reports(ping) + [keep_alive] + to_reports(pong),
+         [ev_ping, ev_pong]),
+        ("a count over 63 mid-packet drops the partial packet", to_reports(ping[:5]) + [bad] + to_reports(pong),
+         [{"error": "FRAMING"}, ev_pong]),
+        ("a count over 63 between packets is one framing error", to_reports(ping) + [bad] + to_reports(pong),
+         [ev_ping, {"error": "FRAMING"}, ev_pong]),
+    ]
+    out = []
+    for name, reports, expect in cases:
+        got = reference_hid_decode(reports, max_payload)
+        assert got == expect, f"{name}: expected {expect}, reference decoder gives {got}"
+        out.append({"name": name, "max_payload": max_payload, "reports": [r.hex() for r in reports],
+                    "expect": expect})
+    return out
 
 
 def document() -> dict[str, dict]:
@@ -278,7 +329,7 @@ def document() -> dict[str, dict]:
                  "errors": ERRORS, "pixel_formats": PIXEL_FORMATS, "patterns": PATTERNS,
                  "reserved_update_types": {"host": [0x30, 0x3F], "device": [0xB0, 0xBF]}}
     return {"constants.json": constants, "messages.json": {"messages": message_vectors()},
-            "streams.json": {"streams": stream_vectors()}, "hid.json": {"reports": hid_vectors()}}
+            "streams.json": {"streams": stream_vectors()}, "hid.json": {"reports": hid_vectors(), "report_streams": hid_stream_vectors()}}
 
 
 def main() -> int:

@@ -1,0 +1,132 @@
+# Host build of the portable protocol core (static library), its tests (ctest) and benchmark;
+# with -DLP_FUZZ=ON and clang, the libFuzzer target. Used by firmware/tests.mk:
+#   cmake -S firmware -B build/firmware-tests -DPython3_EXECUTABLE=... && ctest --test-dir ...
+cmake_minimum_required(VERSION 3.20)
+project(latpanel_firmware LANGUAGES C)
+
+set(CMAKE_C_STANDARD 11)
+set(CMAKE_C_STANDARD_REQUIRED ON)
+set(CMAKE_C_EXTENSIONS OFF) # -std=c11, not gnu11: the core must not lean on extensions
+
+option(LP_SANITIZE "build the tests with -fsanitize=address,undefined when the compiler can" ON)
+option(LP_FUZZ "build the libFuzzer target fuzz_decoder (needs clang)" OFF)
+
+set(LP_STRICT -Wall -Wextra -Werror -pedantic)
+set(LP_VECTORS_DIR ${CMAKE_CURRENT_SOURCE_DIR}/../protocol/vectors)
+set(LP_GEN_DIR ${CMAKE_CURRENT_BINARY_DIR}/generated)
+set(LP_CORE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/src/protocol)
+set(LP_CORE_SOURCES
+    ${LP_CORE_DIR}/lp_cobs.c
+    ${LP_CORE_DIR}/lp_crc32.c
+    ${LP_CORE_DIR}/lp_decoder.c
+    ${LP_CORE_DIR}/lp_hid.c
+    ${LP_CORE_DIR}/lp_messages.c
+    ${LP_CORE_DIR}/lp_packet.c)
+
+if(NOT Python3_EXECUTABLE)
+  find_package(Python3 REQUIRED COMPONENTS Interpreter)
+endif()
+
+# The core as the firmware will use it: optimized, no sanitizers. The benchmark links this.
+add_library(lp_protocol STATIC ${LP_CORE_SOURCES})
+target_include_directories(lp_protocol PUBLIC ${LP_CORE_DIR})
+target_compile_options(lp_protocol PRIVATE ${LP_STRICT} -O2)
+
+# The same sources under test: sanitized when possible, so that a write past a capacity fails.
+set(LP_SAN_FLAGS "")
+if(LP_SANITIZE)
+  include(CheckCSourceCompiles)
+  set(CMAKE_REQUIRED_FLAGS "-fsanitize=address,undefined")
+  set(CMAKE_REQUIRED_LINK_OPTIONS "-fsanitize=address,undefined")
+  check_c_source_compiles("int main(void) { return 0; }" LP_HAVE_SANITIZERS)
+  unset(CMAKE_REQUIRED_FLAGS)
+  unset(CMAKE_REQUIRED_LINK_OPTIONS)
+  if(LP_HAVE_SANITIZERS)
+    set(LP_SAN_FLAGS -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
+  endif()
+endif()
+add_library(lp_protocol_test STATIC ${LP_CORE_SOURCES})
+target_include_directories(lp_protocol_test PUBLIC ${LP_CORE_DIR})
+target_compile_options(lp_protocol_test PUBLIC ${LP_STRICT} -O1 -g ${LP_SAN_FLAGS})
+target_link_options(lp_protocol_test PUBLIC ${LP_SAN_FLAGS})
+
+# Test data from the shared vectors, generated at build time (never committed).
+file(GLOB LP_VECTOR_JSON CONFIGURE_DEPENDS ${LP_VECTORS_DIR}/*.json)
+set(LP_GEN_SCRIPT ${CMAKE_CURRENT_SOURCE_DIR}/tests/gen_vectors.py)
+add_custom_command(
+  OUTPUT ${LP_GEN_DIR}/lp_vectors.h
+  COMMAND ${Python3_EXECUTABLE} ${LP_GEN_SCRIPT} --vectors ${LP_VECTORS_DIR} --header ${LP_GEN_DIR}/lp_vectors.h
+  DEPENDS ${LP_GEN_SCRIPT} ${LP_VECTOR_JSON}
+  COMMENT "Generating lp_vectors.h from protocol/vectors"
+  VERBATIM)
+
+enable_testing()
+
+add_executable(lp_test_vectors tests/test_vectors.c tests/lp_test.c ${LP_GEN_DIR}/lp_vectors.h)
+target_include_directories(lp_test_vectors PRIVATE tests ${LP_GEN_DIR})
+target_link_libraries(lp_test_vectors PRIVATE lp_protocol_test)
+foreach(suite constants messages streams streams_reuse hid hid_streams)
+  add_test(NAME vectors.${suite} COMMAND lp_test_vectors ${suite})
+endforeach()
+
+add_executable(lp_test_units tests/test_units.c tests/lp_test.c tests/lp_reference.c)
+target_include_directories(lp_test_units PRIVATE tests)
+target_link_libraries(lp_test_units PRIVATE lp_protocol_test)
+foreach(suite crc cobs packet decoder_capacity decoder_long_run decoder_differential messages_lengths hid)
+  add_test(NAME units.${suite} COMMAND lp_test_units ${suite})
+endforeach()
+
+# The core must build with every compiler it will meet, with the same strict flags; the ARM
+# build also shows that it needs no host-only header. Skipped (not failed) when not installed.
+find_program(LP_CLANG clang)
+find_program(LP_GCC gcc)
+find_program(LP_ARM_GCC arm-none-eabi-gcc)
+set(LP_CHECK_FLAGS -std=c11 ${LP_STRICT} -O2 -c ${LP_CORE_SOURCES})
+foreach(cc IN ITEMS gcc clang arm-none-eabi-gcc)
+  set(dir ${CMAKE_CURRENT_BINARY_DIR}/core-${cc})
+  file(MAKE_DIRECTORY ${dir})
+  if(cc STREQUAL "gcc")
+    set(exe ${LP_GCC})
+    set(extra "")
+  elseif(cc STREQUAL "clang")
+    set(exe ${LP_CLANG})
+    set(extra "")
+  else()
+    set(exe ${LP_ARM_GCC})
+    set(extra -mcpu=cortex-m4 -mthumb)
+  endif()
+  if(exe)
+    add_test(NAME core.builds.${cc} COMMAND ${exe} ${extra} ${LP_CHECK_FLAGS} WORKING_DIRECTORY ${dir})
+  else()
+    add_test(NAME core.builds.${cc} COMMAND ${CMAKE_COMMAND} -E echo "${cc} not installed")
+    set_tests_properties(core.builds.${cc} PROPERTIES SKIP_REGULAR_EXPRESSION "not installed")
+  endif()
+endforeach()
+add_test(NAME core.includes
+         COMMAND ${CMAKE_COMMAND} -DDIR=${LP_CORE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/tests/check_core_includes.cmake)
+
+# Benchmark (bench/protocol.py builds and runs this target): -O2, no sanitizers.
+add_executable(lp_bench_codec tests/bench_codec.c)
+target_compile_options(lp_bench_codec PRIVATE ${LP_STRICT} -O2)
+target_link_libraries(lp_bench_codec PRIVATE lp_protocol)
+add_test(NAME bench.runs COMMAND lp_bench_codec --cells 1024 --iterations 3)
+set_tests_properties(bench.runs PROPERTIES PASS_REGULAR_EXPRESSION "\"memcpy_bytes_per_s\": [0-9]+}")
+
+if(LP_FUZZ)
+  if(NOT CMAKE_C_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "LP_FUZZ needs clang (-DCMAKE_C_COMPILER=clang)")
+  endif()
+  set(LP_FUZZ_FLAGS -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
+  add_executable(fuzz_decoder tests/fuzz_decoder.c tests/lp_reference.c ${LP_CORE_SOURCES})
+  target_include_directories(fuzz_decoder PRIVATE ${LP_CORE_DIR} tests)
+  target_compile_options(fuzz_decoder PRIVATE ${LP_STRICT} -O1 -g ${LP_FUZZ_FLAGS})
+  target_link_options(fuzz_decoder PRIVATE ${LP_FUZZ_FLAGS})
+  # Seed corpus from the vectors' wire bytes, streams and HID reports.
+  add_custom_command(
+    OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/seeds/.stamp
+    COMMAND ${Python3_EXECUTABLE} ${LP_GEN_SCRIPT} --vectors ${LP_VECTORS_DIR} --corpus ${CMAKE_CURRENT_BINARY_DIR}/seeds
+    DEPENDS ${LP_GEN_SCRIPT} ${LP_VECTOR_JSON}
+    COMMENT "Writing the fuzz seed corpus from protocol/vectors"
+    VERBATIM)
+  add_custom_target(fuzz_seeds DEPENDS ${CMAKE_CURRENT_BINARY_DIR}/seeds/.stamp)
+endif()
