@@ -130,3 +130,7 @@ if(LP_FUZZ)
     VERBATIM)
   add_custom_target(fuzz_seeds DEPENDS ${CMAKE_CURRENT_BINARY_DIR}/seeds/.stamp)
 endif()
+
+# The portable core beyond the protocol codec (issue 4): each area brings its own targets and tests.
+include(tests/display.cmake OPTIONAL)
+include(tests/device.cmake OPTIONAL)
