@@ -11,14 +11,16 @@ LATPANEL := $(VENV)/bin/latpanel
 BUILD := build
 
 # Debian packages: host C compiler, ARM cross toolchain and QEMU for the STM32F4 firmware,
-# cmake for the C tests, clang and its sanitizer runtimes for fuzzing, python3-venv for the virtualenv.
+# cmake for the C tests, clang and its sanitizer runtimes for fuzzing, valgrind for instruction
+# counts (bench/firmware.py), python3-venv for the virtualenv.
 DEB_PACKAGES := gcc make cmake clang libclang-rt-14-dev gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm \
-                python3 python3-venv
+                valgrind python3 python3-venv
 
 .PHONY: help setup deb venv test pytest demo bench clean
 
 # C codec tests (ctest) and the fuzz run: targets `ctest` and `fuzz`
 include firmware/tests.mk
+include firmware/firmware.mk
 
 help:
 	@echo "make demo   run the main job against the simulated panel (no hardware needed)"

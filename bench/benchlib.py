@@ -27,4 +27,4 @@ def emit(records: list[dict], as_json: bool) -> None:
         return
     for r in records:
         print(f"{r['name']}: {r['value']:.4g} {r['unit']}  |  {r['reference']}: "
-              f"{r['reference_value']:.4g} {r['unit']}  |  ratio {r['ratio']:.3g}")
+              f"{r['reference_value']:.4g}  |  ratio {r['ratio']:.3g}")

@@ -35,10 +35,13 @@ void lp_port_shift(const uint8_t *bits, size_t nbits);
 /* Moves the shifted bits to the driver outputs (a latch pulse). */
 void lp_port_latch(void);
 
-/* Output enable: lights the latched row for on_ns nanoseconds (0: stays dark) and then blanks.
- * Returns at once; the port times the pulse in hardware (timer) and the core shifts the next bit
- * plane meanwhile. lp_port_oe_busy tells whether the pulse is still running. */
-void lp_port_oe_pulse(uint32_t on_ns);
+/* Output enable: lights the latched row for on_ns nanoseconds (0: stays dark), then blanks, and
+ * stays busy until period_ns (>= on_ns) have passed since the start: one bit-plane slot. Returns at
+ * once; the port times the slot in hardware (timer one-pulse mode: period = reload, on = compare)
+ * and the core shifts the next bit plane meanwhile. lp_port_oe_busy tells whether the slot is still
+ * running. *Why a period:* brightness is the on-time's share of a fixed slot; without the dark rest
+ * of the slot a dimmer frame would just scan faster and look as bright. */
+void lp_port_oe_pulse(uint32_t on_ns, uint32_t period_ns);
 bool lp_port_oe_busy(void);
 
 /* Nanoseconds to shift one chain bit: the engine's timing model (refresh rate, lowering). */

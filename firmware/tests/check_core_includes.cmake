@@ -1,7 +1,8 @@
 # The portable core may include only its own headers and headers every freestanding-ish C11
-# toolchain has (newlib included): no stdio, stdlib, time, POSIX. Run: cmake -DDIR=... -P this.
+# toolchain has (newlib included): no stdio, stdlib, time, POSIX.
+# Run: cmake -DDIR=... [-DEXTRA_ALLOWED=a.h;b.h] -P this.
 cmake_minimum_required(VERSION 3.20)
-set(allowed assert.h stdbool.h stddef.h stdint.h string.h)
+set(allowed assert.h stdbool.h stddef.h stdint.h string.h ${EXTRA_ALLOWED})
 file(GLOB files ${DIR}/*.c ${DIR}/*.h)
 set(bad "")
 foreach(f IN LISTS files)

@@ -20,7 +20,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import cli_lattice, cli_layout
+    from . import cli_info, cli_lattice, cli_layout
 
     parser = _Parser(prog="latpanel", description=__doc__.splitlines()[0] if __doc__ else None)
     parser.description = "Design, build and drive LED panels on rank-1 lattices."
@@ -29,6 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
     groups.required = True
     cli_lattice.register(groups)
     cli_layout.register(groups)
+    cli_info.register(groups)
     return parser
 
 

@@ -1,0 +1,154 @@
+/* The host port's board id, clock, flash, reset and watchdog. */
+#define _POSIX_C_SOURCE 200809L
+
+#include <stdio.h>
+#include <string.h>
+#include <time.h>
+
+#include "lp_host.h"
+#include "lp_port.h"
+
+uint16_t lp_port_board_id(void) { return 1; /* SPEC: 1 = host port (simulator) */ }
+
+/* ---- clock ---- */
+
+static bool monotonic;
+static uint32_t virtual_us;
+static struct timespec mono_start;
+
+void lp_host_clock_virtual(uint32_t start_us)
+{
+    monotonic = false;
+    virtual_us = start_us;
+}
+
+void lp_host_clock_monotonic(void)
+{
+    monotonic = true;
+    clock_gettime(CLOCK_MONOTONIC, &mono_start);
+}
+
+void lp_host_clock_set_us(uint32_t us) { virtual_us = us; }
+void lp_host_clock_advance_us(uint32_t us) { virtual_us += us; }
+
+uint32_t lp_port_micros(void)
+{
+    if (!monotonic) {
+        return virtual_us;
+    }
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    int64_t us = (int64_t)(t.tv_sec - mono_start.tv_sec) * 1000000 + (t.tv_nsec - mono_start.tv_nsec) / 1000;
+    return (uint32_t)us; /* wraps at 2^32 like the hardware timer */
+}
+
+/* ---- flash: NOR semantics (erase sets 0xFF, a write only clears bits), so code written against
+ * it behaves as on the STM32 ---- */
+
+static uint8_t flash_ram[LP_HOST_FLASH_SIZE];
+static bool flash_ready;
+static FILE *flash_fp;
+
+static void flash_init(void)
+{
+    if (!flash_ready) {
+        memset(flash_ram, 0xFF, sizeof flash_ram);
+        flash_ready = true;
+    }
+}
+
+static int flash_sync(uint32_t offset, uint32_t len)
+{
+    if (flash_fp == NULL) {
+        return 0;
+    }
+    if (fseek(flash_fp, (long)offset, SEEK_SET) != 0 ||
+        fwrite(flash_ram + offset, 1, len, flash_fp) != len || fflush(flash_fp) != 0) {
+        return -1;
+    }
+    return 0;
+}
+
+int lp_host_flash_file(const char *path)
+{
+    flash_init();
+    if (flash_fp != NULL) {
+        fclose(flash_fp);
+        flash_fp = NULL;
+    }
+    if (path == NULL) {
+        return 0;
+    }
+    FILE *fp = fopen(path, "r+b");
+    if (fp == NULL) {
+        fp = fopen(path, "w+b");
+    }
+    if (fp == NULL) {
+        return -1;
+    }
+    memset(flash_ram, 0xFF, sizeof flash_ram);
+    size_t got = fread(flash_ram, 1, sizeof flash_ram, fp);
+    (void)got; /* a short file reads as erased past its end */
+    flash_fp = fp;
+    return flash_sync(0, LP_HOST_FLASH_SIZE);
+}
+
+size_t lp_port_flash_size(void) { return LP_HOST_FLASH_SIZE; }
+
+static bool in_range(uint32_t offset, uint32_t len)
+{
+    return offset <= LP_HOST_FLASH_SIZE && len <= LP_HOST_FLASH_SIZE - offset;
+}
+
+int lp_port_flash_erase(uint32_t offset, uint32_t len)
+{
+    flash_init();
+    if (!in_range(offset, len)) {
+        return -1;
+    }
+    memset(flash_ram + offset, 0xFF, len);
+    return flash_sync(offset, len);
+}
+
+int lp_port_flash_write(uint32_t offset, const uint8_t *data, uint32_t len)
+{
+    flash_init();
+    if (!in_range(offset, len)) {
+        return -1;
+    }
+    int ok = 0;
+    for (uint32_t i = 0; i < len; i++) {
+        flash_ram[offset + i] &= data[i];
+        ok |= flash_ram[offset + i] != data[i]; /* needed a 0 -> 1: not erased */
+    }
+    return flash_sync(offset, len) != 0 || ok ? -1 : 0;
+}
+
+int lp_port_flash_read(uint32_t offset, uint8_t *data, uint32_t len)
+{
+    flash_init();
+    if (!in_range(offset, len)) {
+        return -1;
+    }
+    memcpy(data, flash_ram + offset, len);
+    return 0;
+}
+
+/* ---- reset, watchdog ---- */
+
+static void (*reset_fn)(void);
+static unsigned resets, kicks;
+
+void lp_host_on_reset(void (*fn)(void)) { reset_fn = fn; }
+unsigned lp_host_reset_count(void) { return resets; }
+unsigned lp_host_watchdog_kicks(void) { return kicks; }
+
+void lp_port_reset(void)
+{
+    resets++;
+    if (reset_fn != NULL) {
+        reset_fn();
+    }
+}
+
+void lp_port_watchdog_kick(void) { kicks++; }

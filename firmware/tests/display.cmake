@@ -1,0 +1,128 @@
+# The display core (issue 4: colour pipeline, bit planes, scan engine) and its tests, per layout.
+# Included by firmware/CMakeLists.txt. Layout headers (lp_layout.h) and the independent reference
+# (lp_display_ref.h, display_reference.py from the layout JSON) are generated at build time into
+# ${LP_GEN_DIR}/display/<layout>/; the select-addressed test layout is made with latpanel layout new.
+set(LP_DISPLAY_CORE ${CMAKE_CURRENT_SOURCE_DIR}/src/core)
+set(LP_DISPLAY_SOURCES
+    ${LP_DISPLAY_CORE}/lp_display.c
+    ${LP_DISPLAY_CORE}/lp_color.c
+    ${LP_DISPLAY_CORE}/lp_scan.c
+    ${LP_DISPLAY_CORE}/lp_bitplanes.c)
+set(LP_HOST_DRIVE ${CMAKE_CURRENT_SOURCE_DIR}/ports/host/lp_port_host_drive.c)
+set(LP_DISPLAY_REF_SCRIPT ${CMAKE_CURRENT_SOURCE_DIR}/tests/display_reference.py)
+set(LP_HW_LAYOUTS ${CMAKE_CURRENT_SOURCE_DIR}/../hw_layouts)
+set(LP_DISPLAY_GEN ${LP_GEN_DIR}/display)
+
+# A select-addressed layout for the tests: 2 x 2 modules of 64 cells, 8 scan lines, GRB, the
+# columns rule, serpentine order, unequal channel currents (so every mapping choice matters).
+set(LP_SEL64_JSON ${LP_DISPLAY_GEN}/sel64.json)
+add_custom_command(
+  OUTPUT ${LP_SEL64_JSON}
+  COMMAND ${CMAKE_COMMAND} -E make_directory ${LP_DISPLAY_GEN}
+  COMMAND ${Python3_EXECUTABLE} -m latpanel layout new sel64 --cells 64 --modules 2x2 --module-size 80x80
+          --addressing select --order serpentine --map columns --color-order GRB --scan-lines 8
+          --ma-per-channel 10,20,30 --budget-ma 500 -o ${LP_SEL64_JSON} --force
+  COMMENT "Making the select-addressed test layout sel64"
+  VERBATIM)
+
+# lp_layout.h (+ lp_display_ref.h) for one layout; sets LP_DISPLAY_INC_<name>.
+function(lp_display_layout name json)
+  set(dir ${LP_DISPLAY_GEN}/${name})
+  add_custom_command(
+    OUTPUT ${dir}/lp_layout.h
+    COMMAND ${CMAKE_COMMAND} -E make_directory ${dir}
+    COMMAND ${Python3_EXECUTABLE} -m latpanel layout export ${json} --format c -o ${dir}/lp_layout.h
+    DEPENDS ${json}
+    COMMENT "Exporting lp_layout.h for ${name}"
+    VERBATIM)
+  add_custom_command(
+    OUTPUT ${dir}/lp_display_ref.h
+    COMMAND ${CMAKE_COMMAND} -E make_directory ${dir}
+    COMMAND ${Python3_EXECUTABLE} ${LP_DISPLAY_REF_SCRIPT} ${json} ${dir}/lp_display_ref.h
+    DEPENDS ${json} ${LP_DISPLAY_REF_SCRIPT}
+    COMMENT "Computing the display reference for ${name}"
+    VERBATIM)
+  add_custom_target(lp_display_gen_${name} DEPENDS ${dir}/lp_layout.h ${dir}/lp_display_ref.h)
+  set(LP_DISPLAY_INC_${name} ${dir} PARENT_SCOPE)
+endfunction()
+
+lp_display_layout(hex256 ${LP_HW_LAYOUTS}/hex256.json)
+lp_display_layout(quad1024 ${LP_HW_LAYOUTS}/quad1024.json)
+lp_display_layout(rect512 ${LP_HW_LAYOUTS}/rect512.json)
+lp_display_layout(sel64 ${LP_SEL64_JSON})
+
+set(LP_DISPLAY_INCLUDES ${CMAKE_CURRENT_SOURCE_DIR}/src ${LP_DISPLAY_CORE} ${CMAKE_CURRENT_SOURCE_DIR}/ports/host)
+set(LP_DISPLAY_SUITES pack cie map stream timing power dither swap settings drive_rules)
+
+find_library(LP_LIBM m)
+foreach(name IN ITEMS hex256 quad1024 sel64 rect512)
+  add_executable(lp_test_display_${name} tests/test_display.c tests/lp_test.c ${LP_DISPLAY_SOURCES} ${LP_HOST_DRIVE})
+  add_dependencies(lp_test_display_${name} lp_display_gen_${name})
+  target_include_directories(lp_test_display_${name} PRIVATE ${LP_DISPLAY_INC_${name}} ${LP_DISPLAY_INCLUDES} tests)
+  target_compile_options(lp_test_display_${name} PRIVATE ${LP_STRICT} -O1 -g ${LP_SAN_FLAGS})
+  target_link_options(lp_test_display_${name} PRIVATE ${LP_SAN_FLAGS})
+  if(LP_LIBM)
+    target_link_libraries(lp_test_display_${name} PRIVATE ${LP_LIBM})
+  endif()
+  foreach(suite IN LISTS LP_DISPLAY_SUITES)
+    add_test(NAME display.${name}.${suite} COMMAND lp_test_display_${name} ${suite})
+  endforeach()
+endforeach()
+
+# Benchmarks for the shipped layouts (-O2, no sanitizers): bench_display.py runs them (under
+# callgrind when valgrind is installed); `cmake --build ... --target bench_display` prints the JSON.
+set(LP_BENCH_DISPLAY_EXES "")
+foreach(name IN ITEMS hex256 quad1024 rect512)
+  add_executable(lp_bench_display_${name} tests/bench_display.c ${LP_DISPLAY_SOURCES} ${LP_HOST_DRIVE})
+  add_dependencies(lp_bench_display_${name} lp_display_gen_${name})
+  target_include_directories(lp_bench_display_${name} PRIVATE ${LP_DISPLAY_INC_${name}} ${LP_DISPLAY_INCLUDES})
+  target_compile_options(lp_bench_display_${name} PRIVATE ${LP_STRICT} -O2 -g -DNDEBUG)
+  list(APPEND LP_BENCH_DISPLAY_EXES lp_bench_display_${name})
+  add_test(NAME display.bench.${name} COMMAND lp_bench_display_${name} --iterations 3)
+  set_tests_properties(display.bench.${name} PROPERTIES PASS_REGULAR_EXPRESSION "\"host_ns_per_dither_refresh\": [0-9]+}")
+endforeach()
+add_custom_target(bench_display_programs DEPENDS ${LP_BENCH_DISPLAY_EXES})
+add_custom_target(bench_display
+  COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/tests/bench_display.py ${CMAKE_CURRENT_BINARY_DIR}
+  DEPENDS ${LP_BENCH_DISPLAY_EXES}
+  USES_TERMINAL
+  VERBATIM)
+
+# The display core builds with every compiler it will meet (strict flags; -Os for the Cortex-M4
+# as the firmware is built), and uses no floating point at all.
+set(LP_DISPLAY_CHECK_INC -I${LP_DISPLAY_INC_quad1024} -I${CMAKE_CURRENT_SOURCE_DIR}/src -I${LP_DISPLAY_CORE})
+foreach(cc IN ITEMS gcc clang arm-none-eabi-gcc)
+  set(dir ${CMAKE_CURRENT_BINARY_DIR}/display-${cc})
+  file(MAKE_DIRECTORY ${dir})
+  if(cc STREQUAL "gcc")
+    set(exe ${LP_GCC})
+    set(extra -O2)
+  elseif(cc STREQUAL "clang")
+    set(exe ${LP_CLANG})
+    set(extra -O2)
+  else()
+    set(exe ${LP_ARM_GCC})
+    set(extra -mcpu=cortex-m4 -mthumb -Os)
+  endif()
+  if(exe)
+    add_test(NAME display.builds.${cc}
+             COMMAND ${exe} ${extra} -std=c11 ${LP_STRICT} ${LP_DISPLAY_CHECK_INC} -c ${LP_DISPLAY_SOURCES}
+             WORKING_DIRECTORY ${dir})
+  else()
+    add_test(NAME display.builds.${cc} COMMAND ${CMAKE_COMMAND} -E echo "${cc} not installed")
+    set_tests_properties(display.builds.${cc} PROPERTIES SKIP_REGULAR_EXPRESSION "not installed")
+  endif()
+endforeach()
+find_program(LP_ARM_NM arm-none-eabi-nm)
+if(LP_ARM_GCC AND LP_ARM_NM)
+  add_test(NAME display.no_float
+           COMMAND ${CMAKE_COMMAND} -DCC=${LP_ARM_GCC} -DNM=${LP_ARM_NM}
+                   "-DINC=${LP_DISPLAY_INC_quad1024};${CMAKE_CURRENT_SOURCE_DIR}/src;${LP_DISPLAY_CORE}"
+                   "-DSRC=${LP_DISPLAY_SOURCES}" -DOUT=${CMAKE_CURRENT_BINARY_DIR}/display-nofloat
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/tests/check_no_float.cmake)
+else()
+  add_test(NAME display.no_float COMMAND ${CMAKE_COMMAND} -E echo "arm-none-eabi-gcc not installed")
+  set_tests_properties(display.no_float PROPERTIES SKIP_REGULAR_EXPRESSION "not installed")
+endif()
+# The build checks compile the generated header: make sure it exists before ctest runs them.
+add_custom_target(lp_display_check_headers ALL DEPENDS lp_display_gen_quad1024)

@@ -1,0 +1,160 @@
+"""`latpanel info`: ask a panel who it is (HELLO -> INFO) and how it is doing (GET_STATS -> STATS)."""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+from .errors import RuntimeFailure, UserError
+
+DEFAULT_BAUD = 2_000_000  # the STM32F4 port's default (LP_STM32_BAUD); ignored by ptys and sockets
+RETRY_S = 0.5  # HELLO and GET_STATS are resent this often until both are answered
+BOARDS = {1: "host port (simulator)", 2: "STM32F405/407"}
+PIXEL_FORMATS = {1: "RGB888", 2: "RGB565"}
+INFO_FLAGS = {0: "bootloader present", 1: "bootloader running"}
+STATS_FLAGS = {0: "timing lowered", 1: "power limited", 2: "blanked by timeout", 3: "test pattern on"}
+
+
+def register(groups) -> None:
+    info = groups.add_parser(
+        "info", help="show a panel's INFO and STATS",
+        description="Open the panel's link, send HELLO and GET_STATS and print what the panel answers "
+                    "(INFO: board, firmware, layout id, sizes; STATS: frame and error counters). "
+                    "Exit 1 when there is no answer within the timeout.")
+    info.add_argument("--port", required=True, metavar="PORT",
+                      help="serial port or pyserial URL, e.g. /dev/ttyUSB0, /dev/pts/3, socket://host:7000")
+    info.add_argument("--baud", type=_positive(int), default=DEFAULT_BAUD, metavar="BAUD",
+                      help=f"UART baud rate (default {DEFAULT_BAUD})")
+    info.add_argument("--timeout", type=_positive(float), default=3.0, metavar="S",
+                      help="seconds to wait for both answers (default 3)")
+    info.add_argument("--json", action="store_true",
+                      help='print {"info": {...}, "stats": {...}} as JSON (layout_id as 8 hex digits)')
+    info.set_defaults(handler=_info)
+
+
+def _positive(kind):
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a positive number, not {text!r}") from None
+        if not value > 0:
+            raise argparse.ArgumentTypeError(f"must be positive, not {text!r}")
+        return value
+
+    parse.__name__ = f"positive {kind.__name__}"
+    return parse
+
+
+def query(port: str, timeout: float, baud: int = DEFAULT_BAUD):
+    """(Info, Stats) from the panel on port; RuntimeFailure when it does not answer in time."""
+    import serial
+
+    from .protocol import PROTOCOL_VERSION, StreamDecoder, decode_packet, wire
+    from .protocol.constants import ErrorCode, MsgType
+    from .protocol.errors import ProtocolError
+    from .protocol.framing import FrameError
+    from .protocol.messages import GetStats, Hello, Info, Nak, Stats
+
+    try:
+        link = serial.serial_for_url(port, baudrate=baud, timeout=0.05, write_timeout=timeout)
+    except ValueError as exc:  # a malformed URL or setting
+        raise UserError(f"--port {port}: {exc}") from None
+    except (serial.SerialException, OSError) as exc:
+        raise RuntimeFailure(f"cannot open {port}: {exc}") from None
+    decoder = StreamDecoder(1024)  # SPEC: hosts accept device packets up to 1024 payload bytes
+    info = stats = None
+    seq = 0
+    try:
+        link.reset_input_buffer()
+        link.write(b"\x00")  # flush: ends whatever a previous user left half-sent
+        deadline = time.monotonic() + timeout
+        next_send = 0.0
+        while time.monotonic() < deadline and (info is None or stats is None):
+            now = time.monotonic()
+            if now >= next_send:  # (re)send: a panel that is still booting drops what came early
+                out = b""
+                if info is None:
+                    out += wire(Hello(PROTOCOL_VERSION), seq)
+                    seq += 1
+                if stats is None:
+                    out += wire(GetStats(), seq)
+                    seq += 1
+                link.write(out)
+                next_send = now + RETRY_S
+            for event in decoder.feed(link.read(4096)):
+                if isinstance(event, FrameError):
+                    continue  # line noise or the tail of an earlier stream; the retry covers it
+                if event.type < 0x80:
+                    raise RuntimeFailure(f"{port} is looped back: received a host message (type 0x{event.type:02x})")
+                try:
+                    msg = decode_packet(event)
+                except ProtocolError:
+                    continue
+                if isinstance(msg, Info):
+                    info = msg
+                elif isinstance(msg, Stats):
+                    stats = msg
+                elif isinstance(msg, Nak) and msg.acked_type == MsgType.HELLO and msg.error == ErrorCode.BAD_VERSION:
+                    raise RuntimeFailure(f"the panel on {port} does not speak protocol version {PROTOCOL_VERSION}")
+    except (serial.SerialException, OSError) as exc:
+        raise RuntimeFailure(f"{port}: {exc}") from None
+    finally:
+        link.close()
+    if info is None or stats is None:
+        missing = " and ".join(n for n, m in (("INFO", info), ("STATS", stats)) if m is None)
+        raise RuntimeFailure(f"no answer from {port} within {timeout:g} s (no {missing})")
+    return info, stats
+
+
+def as_dict(info, stats) -> dict:
+    from dataclasses import asdict
+
+    i = asdict(info)
+    i["layout_id"] = f"{info.layout_id:08x}"
+    return {"info": i, "stats": asdict(stats)}
+
+
+def _bits(value: int, names: dict[int, str]) -> str:
+    parts = [name for bit, name in names.items() if value >> bit & 1]
+    unknown = value & ~sum(1 << b for b in names)
+    if unknown:
+        parts.append(f"0x{unknown:02x}")
+    return ", ".join(parts) or "-"
+
+
+def text(port: str, info, stats) -> str:
+    fw = info.firmware_version
+    formats = [name for f, name in PIXEL_FORMATS.items() if info.pixel_formats >> (f - 1) & 1]
+    cells = info.cells_per_module * info.module_count
+    lines = [
+        f"panel on {port}",
+        f"  protocol       {info.protocol_version}",
+        f"  board          {BOARDS.get(info.board_id, 'unknown')} ({info.board_id})",
+        f"  firmware       {fw >> 16}.{fw >> 8 & 0xFF}.{fw & 0xFF}",
+        f"  layout id      {info.layout_id:08x}",
+        f"  cells          {cells} = {info.module_count} module{'s' if info.module_count != 1 else ''} x "
+        f"{info.cells_per_module}, {info.channels} channels",
+        f"  max payload    {info.max_payload} B, {info.frame_buffers} frame buffers",
+        f"  pixel formats  {', '.join(formats) or '-'}",
+        f"  max bit depth  {info.max_bit_depth}",
+        f"  flags          {_bits(info.flags, INFO_FLAGS)}",
+        "stats",
+        f"  frames         received {stats.frames_received}, shown {stats.frames_shown}, "
+        f"dropped {stats.frames_dropped}",
+        f"  errors         crc {stats.crc_errors}, frame crc {stats.frame_crc_errors}, "
+        f"framing {stats.framing_errors}, naks sent {stats.naks_sent}",
+        f"  refresh        {stats.refresh_hz_x100 / 100:.2f} Hz at {stats.bit_depth} bits, "
+        f"brightness {stats.brightness}",
+        f"  shown frame    id {stats.shown_frame_id}, crc {stats.shown_frame_crc:08x}",
+        f"  credits        {stats.credits}",
+        f"  uptime         {stats.uptime_ms / 1000:.3f} s",
+        f"  flags          {_bits(stats.flags, STATS_FLAGS)}",
+    ]
+    return "\n".join(lines)
+
+
+def _info(args) -> int:
+    info, stats = query(args.port, args.timeout, args.baud)
+    print(json.dumps(as_dict(info, stats), indent=2) if args.json else text(args.port, info, stats))
+    return 0

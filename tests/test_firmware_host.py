@@ -1,0 +1,57 @@
+"""The host board build (`make firmware BOARD=host`): the same core on the host port, driven like a
+panel over a pseudo-terminal with `latpanel info` and a frame sent with the Python codec."""
+import json
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from test_firmware_qemu import info_json, latpanel, send_frame
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def host_panel():
+    r = subprocess.run(["make", "--no-print-directory", "firmware", "BOARD=host", "LAYOUT=hw_layouts/quad1024.json"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stdout + r.stderr
+    exe = ROOT / "build" / "firmware" / "host-quad1024" / "latpanel"
+    proc = subprocess.Popen([str(exe), "--pty"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        pty = proc.stdout.readline().strip()
+        assert pty.startswith("/dev/"), f"no pty path from the host firmware: {pty!r}"
+        yield pty
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+
+
+def test_host_firmware_reports_its_layout_and_shows_a_frame(host_panel):
+    layout = json.loads(latpanel("layout", "check", str(ROOT / "hw_layouts" / "quad1024.json"), "--json").stdout)
+    first = info_json(host_panel)
+    info = first["info"]
+    assert info["layout_id"] == layout["layout_id"] and info["board_id"] == 1
+    assert info["cells_per_module"] * info["module_count"] == layout["cells"] == 1024
+
+    cells = np.random.default_rng(3).integers(0, 256, size=(1024, 3), dtype=np.uint8)
+    ack, present = send_frame(host_panel, info, 42, cells)
+    assert ack.frame_id == 42
+    deadline = time.monotonic() + 10
+    while True:
+        stats = info_json(host_panel)["stats"]
+        if stats["frames_shown"] >= 1 and stats["shown_frame_id"] == 42:
+            break
+        assert time.monotonic() < deadline, f"frame not shown: {stats}"
+        time.sleep(0.2)
+    assert stats["shown_frame_crc"] == present.frame_crc
+    assert stats["frames_received"] == 1 and stats["crc_errors"] == 0 and stats["refresh_hz_x100"] > 0
+
+
+def test_firmware_build_refuses_a_missing_layout():
+    r = subprocess.run(["make", "--no-print-directory", "firmware", "BOARD=host", "LAYOUT=hw_layouts/nope.json"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert r.returncode != 0
+    assert "nope.json" in r.stderr + r.stdout
