@@ -21,6 +21,7 @@ DEB_PACKAGES := gcc make cmake clang libclang-rt-14-dev gcc-arm-none-eabi libnew
 # C codec tests (ctest) and the fuzz run: targets `ctest` and `fuzz`
 include firmware/tests.mk
 include firmware/firmware.mk
+include simulator/sim.mk
 
 help:
 	@echo "make demo   run the main job against the simulated panel (no hardware needed)"
@@ -63,6 +64,8 @@ demo: setup
 	$(LATPANEL) layout export hw_layouts/quad1024.json --format csv -o $(BUILD)/demo/quad1024-pnp.csv
 	$(LATPANEL) layout export hw_layouts/quad1024.json --format c -o $(BUILD)/demo/quad1024_layout.h
 	$(LATPANEL) lattice show --cells 576 --a 155 -o $(BUILD)/demo/L576-155.png
+	$(PY) -m latpanel.sim.demo --layout hw_layouts/quad1024.json --image demo/astronaut.png \
+	    -o $(BUILD)/demo/quad1024-sim.png
 	@echo "demo pictures and exports are in $(BUILD)/demo/"
 
 bench: setup

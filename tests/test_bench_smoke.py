@@ -9,7 +9,8 @@ import pytest
 BENCH = Path(__file__).resolve().parent.parent / "bench"
 TINY = {"lattice_search.py": ["--cells", "256", "--general-cells", "64"],
         "protocol.py": ["--cells", "16", "--iterations", "2"],
-        "firmware.py": ["--iterations", "1", "--layout", "hex256"]}
+        "firmware.py": ["--iterations", "1", "--layout", "hex256"],
+        "simulator.py": ["--sizes", "256", "--frames", "3"]}
 
 
 def test_every_benchmark_has_a_smoke_size():

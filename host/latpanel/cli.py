@@ -20,7 +20,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import cli_info, cli_lattice, cli_layout
+    from . import cli_info, cli_lattice, cli_layout, cli_sim
 
     parser = _Parser(prog="latpanel", description=__doc__.splitlines()[0] if __doc__ else None)
     parser.description = "Design, build and drive LED panels on rank-1 lattices."
@@ -30,6 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
     cli_lattice.register(groups)
     cli_layout.register(groups)
     cli_info.register(groups)
+    cli_sim.register(groups)
     return parser
 
 

@@ -1,0 +1,137 @@
+"""`latpanel sim`: the software panel (firmware core + virtual board) on a pseudo-terminal."""
+from __future__ import annotations
+
+import argparse
+
+from .errors import RuntimeFailure, UserError
+
+
+def register(groups) -> None:
+    _register_url_handler()
+    sim = groups.add_parser(
+        "sim", help="run a simulated panel on a pseudo-terminal",
+        description="Start the simulated panel for a layout (the real firmware core on a virtual board) "
+                    "behind a pseudo-terminal. The pty's path is the first line on stdout; open it like a "
+                    "serial port (e.g. latpanel info --port PATH). Runs until SIGINT or SIGTERM (or "
+                    "--duration), then writes the requested outputs. In-process, pyserial's URL "
+                    "sim://LAYOUT.json?baud=B&ber=P&drop=P&latency=S&seed=N does the same.")
+    sim.add_argument("--layout", required=True, metavar="FILE", help="the panel's layout file (hw_layouts/*.json)")
+    sim.add_argument("--board-layout", metavar="FILE",
+                     help="the board's layout when it differs from the firmware's (default: the same file)")
+    link = sim.add_argument_group("link model")
+    link.add_argument("--baud", type=_number(int), default=0, metavar="B",
+                      help="pace the link as an 8N1 UART at B baud, B/10 bytes per second (default 0: unpaced)")
+    link.add_argument("--latency", type=_number(float), default=0.0, metavar="S",
+                      help="one-way link latency in seconds (default 0)")
+    link.add_argument("--ber", type=_probability, default=0.0, metavar="P",
+                      help="bit-error rate: each data bit flips with probability P (default 0)")
+    link.add_argument("--drop", type=_probability, default=0.0, metavar="P",
+                      help="each byte is lost with probability P (default 0)")
+    link.add_argument("--seed", type=_number(int), default=0, metavar="N", help="seed of the fault injection (default 0)")
+    link.add_argument("--speed", type=_number(float), default=1.0, metavar="X",
+                      help="virtual seconds per wall-clock second; 0 runs as fast as possible (default 1)")
+    link.add_argument("--duration", type=_number(float), metavar="S",
+                      help="stop after S seconds of virtual time (default: run until a signal)")
+    out = sim.add_argument_group("outputs (written on exit)")
+    out.add_argument("--snapshot", metavar="FILE.png",
+                     help="picture of the panel at physical scale, cells filled with the perceived colours")
+    out.add_argument("--snapshot-every", type=_number(int, positive=True), metavar="N",
+                     help="also a numbered picture every N refreshes (FILE-000N.png next to --snapshot)")
+    out.add_argument("--video", metavar="FILE",
+                     help="the whole run as a video: .mp4 (mp4v), .avi (MJPG), or animated .png/.webp")
+    out.add_argument("--video-fps", type=_number(float, positive=True), default=30.0, metavar="FPS",
+                     help="video frames per second of virtual time (default 30)")
+    out.add_argument("--record", metavar="FILE.npz",
+                     help="every perceived frame: frame_ids (-1 when none), cells (frames x cells x 3 uint8, "
+                          "logical order), refresh, t_ns")
+    out.add_argument("--scale", type=_number(float, positive=True), default=2.0, metavar="PX_PER_MM",
+                     help="picture scale in pixels per mm (default 2)")
+    out.add_argument("--outlines", action="store_true", help="draw the cell outlines in pictures")
+    out.add_argument("--no-modules", action="store_true", help="do not draw the module borders in pictures")
+    out.add_argument("--beside-source", action="store_true",
+                     help="show the last frame the host sent beside the perceived panel in pictures")
+    sim.set_defaults(handler=_sim)
+
+
+def _register_url_handler() -> None:
+    """pyserial finds sim:// through latpanel.sim.protocol_sim (what latpanel.sim.serial_url does,
+    without importing latpanel.sim here: `latpanel --help` stays fast)."""
+    import serial
+
+    if "latpanel.sim" not in serial.protocol_handler_packages:
+        serial.protocol_handler_packages.append("latpanel.sim")
+
+
+def _number(kind, positive: bool = False):
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, not {text!r}") from None
+        if not (value > 0 if positive else value >= 0) or value != value or value == float("inf"):
+            raise argparse.ArgumentTypeError(f"must be {'positive' if positive else 'non-negative'}, not {text!r}")
+        return value
+
+    parse.__name__ = kind.__name__
+    return parse
+
+
+def _probability(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a probability, not {text!r}") from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be in [0, 1], not {text!r}")
+    return value
+
+
+def _sim(args) -> int:
+    from .layout.load import load_layout
+
+    layout = load_layout(args.layout)  # UserError (exit 2) when missing or invalid
+    if args.board_layout:
+        load_layout(args.board_layout)
+    if args.snapshot_every and not args.snapshot:
+        raise UserError("--snapshot-every needs --snapshot FILE.png (the numbered files go next to it)")
+
+    from .sim import output, pty
+    from .sim.link import NS, LinkConfig
+    from .sim.runner import SimRunner
+
+    config = LinkConfig(baud=args.baud or None, latency_ns=int(round(args.latency * NS)), ber=args.ber,
+                        drop=args.drop, seed=args.seed)
+    pictures = None
+    if args.snapshot or args.video:
+        pictures = output.Pictures(layout, args.scale, args.outlines, not args.no_modules, args.beside_source)
+    try:
+        runner = SimRunner(args.layout, config, board_layout_path=args.board_layout, speed=args.speed,
+                           tap_sent=1 if args.beside_source else False)
+    except (OSError, RuntimeError) as exc:
+        raise RuntimeFailure(f"cannot start the simulator: {exc}") from None
+    recorder = video = None
+    if args.record:
+        recorder = output.Recorder()
+        runner.add_observer(recorder)
+    if args.snapshot_every:
+        runner.add_observer(output.Snapshots(pictures, args.snapshot, args.snapshot_every))
+    if args.video:
+        video = output.Video(pictures, args.video, args.video_fps)
+        runner.add_observer(video)
+
+    def finish() -> None:
+        if args.snapshot:
+            output.write_png(args.snapshot, pictures.image(runner))
+        if video is not None:
+            video.close(runner)
+        if recorder is not None:
+            recorder.save(args.record)
+
+    duration = None if args.duration is None else int(args.duration * NS)
+    try:
+        pty.run(runner, finish, duration)
+    except RuntimeError as exc:
+        raise RuntimeFailure(str(exc)) from None
+    finally:
+        runner.close()
+    return 0

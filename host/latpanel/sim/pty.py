@@ -1,0 +1,90 @@
+"""`latpanel sim`: a simulated panel behind a pseudo-terminal.
+
+Creates a pty, prints the path of its slave end as the first line on stdout (flushed), then serves:
+bytes a program writes to that path go through the link model to the SimPanel, the panel's answers
+come back the same way. The slave end stays open here, so programs can open and close it as often as
+they like; what the panel sends while nobody reads is dropped once the pty's buffer is full (a UART
+with nobody listening). SIGINT or SIGTERM ends the run; the outputs (snapshot, video, record) are
+written on the way out.
+"""
+from __future__ import annotations
+
+import errno
+import os
+import select
+import signal
+import sys
+import tty
+
+
+class PtyServer:
+    def __init__(self, runner) -> None:
+        self.runner = runner
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)
+        os.set_blocking(self.master, False)
+        self.path = os.ttyname(self.slave)
+        self.dropped = 0
+        self._stop = False
+
+    def stop(self, *_args) -> None:
+        self._stop = True
+
+    def serve(self, duration_ns: int | None = None, poll_s: float = 0.01) -> None:
+        """Until stop() (or a signal handler calling it), or until duration_ns of virtual time."""
+        runner = self.runner
+        runner.start()
+        pending = b""
+        while not self._stop:
+            if not runner.running:
+                break
+            ready, _, _ = select.select([self.master], [], [], poll_s)
+            if ready:
+                try:
+                    data = os.read(self.master, 65536)
+                except OSError as exc:
+                    if exc.errno not in (errno.EAGAIN, errno.EIO):
+                        raise
+                    data = b""
+                if data:
+                    runner.write(data)
+            pending += runner.read(-1, 0)
+            if pending:
+                try:
+                    n = os.write(self.master, pending)
+                except OSError as exc:
+                    if exc.errno not in (errno.EAGAIN, errno.EIO):
+                        raise
+                    n = 0
+                pending = pending[n:]
+                if len(pending) > 65536:  # nobody reads: drop the oldest
+                    self.dropped += len(pending) - 65536
+                    pending = pending[-65536:]
+            if duration_ns is not None and runner.now_ns >= duration_ns:
+                break
+
+    def close(self) -> None:
+        for fd in (self.master, self.slave):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+
+
+def run(runner, finish, duration_ns: int | None = None) -> None:
+    """Serve runner on a new pty until SIGINT/SIGTERM; then finish() writes the outputs."""
+    server = PtyServer(runner)
+    previous = {s: signal.signal(s, server.stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        print(server.path, flush=True)
+        print(f"latpanel sim: serving {runner.layout_path} on {server.path} (SIGINT or SIGTERM ends it)",
+              file=sys.stderr, flush=True)
+        server.serve(duration_ns)
+    finally:
+        try:
+            runner.stop()
+            finish()
+        finally:
+            server.close()
+            for s, h in previous.items():
+                signal.signal(s, h)

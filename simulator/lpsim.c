@@ -1,0 +1,235 @@
+/* The simulator engine (lpsim.h). */
+#include "lpsim.h"
+
+#include <stdlib.h>
+#include <string.h>
+
+#include "lp_core.h"
+#include "lp_device.h"
+#include "lp_display.h"
+#include "lp_display_map.h"
+#include "lp_host.h"
+#include "lp_host_drive.h"
+#include "lp_layout.h"
+#include "lp_port.h"
+#include "virtual_board.h"
+
+/* An engine with nothing to show idles this long before the next scan step (as main.c). */
+#define IDLE_NS 1000u
+/* Device -> host bytes are moved out of the port's bounded pipe into an unbounded queue once the
+ * pipe is this full, so a host that reads rarely never makes the firmware's writes short. */
+#define DRAIN_AT (LP_HOST_PIPE_SIZE / 2u)
+
+static struct {
+    bool on;
+    uint32_t ns_per_bit;
+    virtual_board vb;
+    lp_host_drive_sink sink;
+    int32_t current_frame_id; /* frame id of the refresh in progress (status at its start) */
+    int32_t last_frame_id;    /* of the last complete refresh */
+    uint8_t *rx;              /* device -> host overflow queue */
+    size_t rx_len, rx_cap, rx_head;
+} s;
+
+uint32_t lpsim_fw_layout_id(void) { return LP_LAYOUT_ID; }
+uint32_t lpsim_fw_cells(void) { return LP_CELLS_TOTAL; }
+uint32_t lpsim_fw_rows(void) { return LP_DISPLAY_ROWS; }
+uint32_t lpsim_fw_row_bits(void) { return LP_DISPLAY_ROW_BITS; }
+
+static volatile bool reset_requested;
+
+static void power_on(void)
+{
+    lp_host_drive_reset(s.ns_per_bit);
+    lp_host_drive_set_strict(false); /* count broken rules (stats), never abort the host process */
+    vb_reset(&s.vb);
+    vb_sink(&s.vb, &s.sink);
+    lp_host_drive_set_sink(&s.sink);
+    lp_host_set_link_pipe();
+    lp_host_clock_virtual(0);
+    s.current_frame_id = s.last_frame_id = -1;
+    s.rx_len = s.rx_head = 0;
+    reset_requested = false;
+    lp_core_init();
+}
+
+/* lp_port_reset comes from inside lp_core_poll: re-initialise once the poll returned (main.c). */
+static void on_firmware_reset(void) { reset_requested = true; }
+
+int lpsim_create(uint32_t ns_per_bit, uint32_t rows, uint32_t row_bits, uint32_t cells, uint32_t channels,
+                 uint32_t address_count, const int32_t *row_of_address, const int32_t *target)
+{
+    lpsim_destroy();
+    if (ns_per_bit == 0 || vb_init(&s.vb, rows, row_bits, cells, channels, address_count, row_of_address, target) != 0) {
+        return -1;
+    }
+    s.ns_per_bit = ns_per_bit;
+    s.on = true;
+    lp_host_on_reset(on_firmware_reset);
+    power_on();
+    return 0;
+}
+
+void lpsim_reset(void)
+{
+    if (s.on) {
+        power_on();
+    }
+}
+
+void lpsim_destroy(void)
+{
+    if (s.on) {
+        lp_host_drive_set_sink(NULL);
+    }
+    vb_free(&s.vb);
+    free(s.rx);
+    memset(&s, 0, sizeof s);
+}
+
+size_t lpsim_write(const uint8_t *bytes, size_t len) { return s.on ? lp_host_pipe_send(bytes, len) : 0; }
+size_t lpsim_unread(void) { return s.on ? lp_host_pipe_unread() : 0; }
+
+static void drain(void)
+{
+    size_t pending = lp_host_pipe_pending();
+    if (pending == 0) {
+        return;
+    }
+    if (s.rx_head > 0 && s.rx_head == s.rx_len) {
+        s.rx_head = s.rx_len = 0;
+    }
+    if (s.rx_len + pending > s.rx_cap) {
+        size_t cap = s.rx_cap ? s.rx_cap : LP_HOST_PIPE_SIZE;
+        while (cap < s.rx_len + pending) {
+            cap *= 2u;
+        }
+        uint8_t *p = realloc(s.rx, cap);
+        if (p == NULL) {
+            return; /* the pipe keeps them */
+        }
+        s.rx = p;
+        s.rx_cap = cap;
+    }
+    s.rx_len += lp_host_pipe_recv(s.rx + s.rx_len, pending);
+}
+
+size_t lpsim_read(uint8_t *buf, size_t max)
+{
+    if (!s.on) {
+        return 0;
+    }
+    size_t n = 0;
+    if (s.rx_len > s.rx_head) {
+        n = s.rx_len - s.rx_head < max ? s.rx_len - s.rx_head : max;
+        memcpy(buf, s.rx + s.rx_head, n);
+        s.rx_head += n;
+    }
+    return n + lp_host_pipe_recv(buf + n, max - n);
+}
+
+static void poll_core(void)
+{
+    lp_host_clock_set_us((uint32_t)(lp_host_drive_now_ns() / 1000u));
+    lp_core_poll();
+    if (reset_requested) {
+        reset_requested = false;
+        lp_core_init();
+    }
+    if (lp_host_pipe_pending() >= DRAIN_AT) {
+        drain();
+    }
+}
+
+/* After a scan step: the board's refresh events, with the firmware's view of what it shows. */
+static bool board_events(void)
+{
+    bool completed = s.vb.ev_completed;
+    if (completed) {
+        s.last_frame_id = s.current_frame_id;
+    }
+    if (s.vb.ev_started) {
+        /* The engine took this refresh's buffer at the previous step (the end of the last one),
+         * so the status now describes the refresh that starts. */
+        lp_display_status st;
+        lp_display_get_status(&st);
+        s.current_frame_id = st.frames_shown > 0 ? (int32_t)st.shown_frame_id : -1;
+    }
+    s.vb.ev_completed = s.vb.ev_started = false;
+    return completed;
+}
+
+int lpsim_advance_to(uint64_t target, int stop_on_refresh)
+{
+    if (!s.on) {
+        return 0;
+    }
+    while (lp_host_drive_now_ns() < target) {
+        if (lp_port_oe_busy()) {
+            if (s.vb.slot_end > target) {
+                lp_host_drive_advance(target - lp_host_drive_now_ns());
+                poll_core();
+                break;
+            }
+            lp_host_drive_wait_idle(); /* the scan timer interrupt at the end of the slot */
+        }
+        lp_core_scan_step();
+        if (!lp_port_oe_busy()) {
+            lp_host_drive_advance(IDLE_NS);
+        }
+        const bool refreshed = board_events();
+        poll_core();
+        if (refreshed && stop_on_refresh) {
+            return 1;
+        }
+    }
+    return 0;
+}
+
+uint64_t lpsim_now_ns(void) { return lp_host_drive_now_ns(); }
+
+size_t lpsim_perceived(double *out, size_t max)
+{
+    const size_t n = (size_t)s.vb.cells * s.vb.channels;
+    if (!s.on || max < n) {
+        return 0;
+    }
+    memcpy(out, s.vb.perceived, n * sizeof *out);
+    return n;
+}
+
+uint64_t lpsim_refreshes(void) { return s.vb.refreshes; }
+int32_t lpsim_last_refresh_frame_id(void) { return s.last_frame_id; }
+
+void lpsim_stats(lpsim_stats_t *out)
+{
+    memset(out, 0, sizeof *out);
+    if (!s.on) {
+        return;
+    }
+    lp_host_drive_counts c;
+    lp_host_drive_get_counts(&c);
+    lp_msg_stats st;
+    lp_device_stats(&st);
+    out->now_ns = lp_host_drive_now_ns();
+    out->refreshes = s.vb.refreshes;
+    out->incomplete_refreshes = s.vb.incomplete;
+    out->last_refresh_ns = s.vb.last_refresh_ns;
+    out->pulses = c.pulses;
+    out->lit_ns = c.lit_ns;
+    out->drive_violations = c.violations;
+    out->board_violations = s.vb.violations;
+    out->frames_received = st.frames_received;
+    out->frames_shown = st.frames_shown;
+    out->frames_dropped = st.frames_dropped;
+    out->crc_errors = st.crc_errors;
+    out->frame_crc_errors = st.frame_crc_errors;
+    out->framing_errors = st.framing_errors;
+    out->naks_sent = st.naks_sent;
+    out->refresh_hz_x100 = st.refresh_hz_x100;
+    out->shown_frame_crc = st.shown_frame_crc;
+    out->shown_frame_id = st.shown_frame_id;
+    out->bit_depth = st.bit_depth;
+    out->brightness = st.brightness;
+    out->flags = st.flags;
+}
