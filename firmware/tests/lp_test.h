@@ -3,6 +3,7 @@
 #ifndef LP_TEST_H
 #define LP_TEST_H
 
+#include <stdint.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -30,6 +31,16 @@ typedef struct {
     const char *name;
     void (*run)(void);
 } lp_suite;
+
+/* xorshift32: deterministic pseudo-random numbers, so a failure reproduces. */
+static inline uint32_t lp_test_xorshift32(uint32_t *state)
+{
+    uint32_t x = *state;
+    x ^= x << 13;
+    x ^= x >> 17;
+    x ^= x << 5;
+    return *state = x;
+}
 
 /* Runs the suites named in argv (all of them without arguments). */
 int lp_test_main(int argc, char **argv, const lp_suite *suites, size_t count);

@@ -23,16 +23,8 @@
 #define CELLS LP_CELLS_TOTAL
 #define NO_FRAME 0xFFFFu
 
-/* xorshift32: deterministic, so a failure reproduces. */
 static uint32_t rng_state = 0x1234567u;
-static uint32_t rnd(void)
-{
-    uint32_t x = rng_state;
-    x ^= x << 13;
-    x ^= x >> 17;
-    x ^= x << 5;
-    return rng_state = x;
-}
+static uint32_t rnd(void) { return lp_test_xorshift32(&rng_state); }
 
 /* ---- the host side of the test ---- */
 

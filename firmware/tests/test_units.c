@@ -17,16 +17,8 @@
 
 #define COUNT(a) (sizeof(a) / sizeof((a)[0]))
 
-/* xorshift32: deterministic, so a failure reproduces. */
 static uint32_t rng_state = 0x2545F491u;
-static uint32_t rnd(void)
-{
-    uint32_t x = rng_state;
-    x ^= x << 13;
-    x ^= x >> 17;
-    x ^= x << 5;
-    return rng_state = x;
-}
+static uint32_t rnd(void) { return lp_test_xorshift32(&rng_state); }
 static size_t rnd_below(size_t n) { return n ? rnd() % n : 0; }
 
 static const uint8_t all_types[] = {
