@@ -9,6 +9,7 @@ import pytest
 BENCH = Path(__file__).resolve().parent.parent / "bench"
 TINY = {"lattice_search.py": ["--cells", "256", "--general-cells", "64"],
         "protocol.py": ["--cells", "16", "--iterations", "2"],
+        "resample.py": ["--cells", "256", "--width", "64", "--height", "36", "--repeat", "1"],
         "firmware.py": ["--iterations", "1", "--layout", "hex256"],
         "simulator.py": ["--sizes", "256", "--frames", "3"]}
 
