@@ -22,6 +22,7 @@ DEB_PACKAGES := gcc make cmake clang libclang-rt-14-dev gcc-arm-none-eabi libnew
 include firmware/tests.mk
 include firmware/firmware.mk
 include simulator/sim.mk
+include host/latpanel/resample/kernel.mk
 
 help:
 	@echo "make demo   run the main job against the simulated panel (no hardware needed)"

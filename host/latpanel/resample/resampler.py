@@ -1,6 +1,8 @@
 """Resampler: an image onto a panel's cells, by exact Voronoi-cell area averages (or nearest pixel).
 
-The operator (cell, pixel, area) is built once by coverage.coverage. Each frame is then applied in
+The operator (cell, pixel, area) is built once by coverage.coverage. Each frame goes through the C
+kernel (native.py, kernel.c: sRGB decode and weighted accumulation in one pass over the frame).
+apply_reference, the numpy reference the kernel is tested against, applies it in
 two exact parts: pixels a cell covers completely (weight 1) form one run per cell and pixel row, summed
 from per-strip integral images (cv2.integral, strips of STRIP rows keep float32 sums accurate); the
 pixels a cell covers partly are gathered and weighted (a batched matrix-vector product). The sum over
@@ -18,6 +20,7 @@ from ..layout import geometry
 from . import srgb
 from .coverage import coverage, signed_area
 from .fit import apply, panel_to_source
+from .native import Kernel
 
 STRIP = 16  # rows per integral-image strip
 FULL = 1 - 1e-9  # a share this close to one pixel is a full pixel
@@ -64,6 +67,7 @@ class Resampler:
         cell, pix, area = coverage(polys, self.src_w, self.src_h)
         self._cell, self._pix, self._area = cell, pix, area
         self._build_apply(cell, pix, area)
+        self._kernel = Kernel(cell, pix, area, self.cell_area_px, self.src_w, self.src_h, linear)
 
     @property
     def operator(self) -> Operator:
@@ -95,15 +99,28 @@ class Resampler:
         self._part_w = self._part_w[:, None, :]
         self._strips = -(-self.src_h // STRIP)
 
-    def __call__(self, image: np.ndarray) -> np.ndarray:
+    def _check(self, image) -> np.ndarray:
         image = np.asarray(image)
         if image.shape != (self.src_h, self.src_w, 3) or image.dtype != np.uint8:
             raise ValueError(f"image must be ({self.src_h}, {self.src_w}, 3) uint8, not "
                              f"{image.shape} {image.dtype}")
+        return image
+
+    def __call__(self, image: np.ndarray) -> np.ndarray:
+        """(cells, 3) uint8: the frame through the C kernel (native.py), or the nearest pixels."""
+        image = self._check(image)
         if self.mode == "nearest":
             out = image.reshape(-1, 3)[self._nearest]
             out[~self._inside] = 0
             return out
+        return self._kernel(np.ascontiguousarray(image))
+
+    def apply_reference(self, image: np.ndarray) -> np.ndarray:
+        """The same in numpy/OpenCV (integral images for full runs, gathers for partial pixels):
+        the reference the kernel is tested against."""
+        image = self._check(image)
+        if self.mode == "nearest":
+            return self(image)
         import cv2
 
         if self.linear:

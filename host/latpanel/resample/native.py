@@ -1,0 +1,137 @@
+"""The C resampling kernel (kernel.c) through ctypes: build on demand, load once, apply per frame.
+
+build/native/libresample.so is (re)built with `make resample-lib` when it is missing or older than
+kernel.c / kernel.mk, as the simulator's engine is. There is no numpy fallback: when the library
+cannot be built or loaded, RuntimeFailure says why (Resampler.apply_reference stays available).
+
+Kernel(cell, pix, area, cell_area_px, width, height) turns the operator (cell, pixel, area in source
+pixels, as coverage.coverage gives it) into the kernel's form, once: full-coverage runs (first pixel,
+length, cell) and partly covered pixels (pixel, cell, area), both sorted by pixel so a frame is read
+front to back. Each call then allocates only the (cells, 3) result.
+"""
+from __future__ import annotations
+
+import ctypes
+import subprocess
+import threading
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import RuntimeFailure
+from . import srgb
+
+ROOT = Path(__file__).resolve().parents[3]
+HERE = Path(__file__).resolve().parent
+LIBRARY = ROOT / "build" / "native" / "libresample.so"
+SOURCES = (HERE / "kernel.c", HERE / "kernel.mk")
+ABI_VERSION = 1
+FULL = 1 - 1e-9  # a share this close to one pixel is a full pixel
+ENC_BINS = 4096
+
+_lock = threading.Lock()
+_lib = None
+
+
+def build_library() -> Path:
+    """build/native/libresample.so, (re)built with make when missing or stale."""
+    if LIBRARY.is_file():
+        built = LIBRARY.stat().st_mtime
+        if all(p.stat().st_mtime <= built for p in SOURCES if p.exists()):
+            return LIBRARY
+    try:
+        r = subprocess.run(["make", "--no-print-directory", "resample-lib"], cwd=ROOT,
+                           capture_output=True, text=True)
+    except OSError as e:
+        raise RuntimeFailure(f"building the resampling kernel {LIBRARY} failed: cannot run make: {e}") from e
+    if r.returncode != 0 or not LIBRARY.is_file():
+        lines = (r.stderr.strip() + "\n" + r.stdout.strip()).strip().splitlines() or ["no output"]
+        raise RuntimeFailure(f"building the resampling kernel {LIBRARY} with `make resample-lib` failed: "
+                             f"{lines[-1]}")
+    return LIBRARY
+
+
+def library() -> ctypes.CDLL:
+    global _lib
+    with _lock:
+        if _lib is None:
+            path = build_library()
+            try:
+                lib = ctypes.CDLL(str(path))
+            except OSError as e:
+                raise RuntimeFailure(f"loading the resampling kernel {path} failed: {e}") from e
+            if lib.lr_abi_version() != ABI_VERSION:
+                raise RuntimeFailure(f"the resampling kernel {path} is not version {ABI_VERSION}: "
+                                     "rebuild it with `make resample-lib`")
+            p, i64 = ctypes.c_void_p, ctypes.c_int64
+            lib.lr_apply_linear.restype = None
+            lib.lr_apply_linear.argtypes = [p, p, p, p, p, i64, p, p, p, i64, p, i64, p, p, p, p]
+            lib.lr_apply_gamma.restype = None
+            lib.lr_apply_gamma.argtypes = [p, p, p, p, i64, p, p, p, i64, p, i64, p, p]
+            _lib = lib
+        return _lib
+
+
+def _encode_tables():
+    """(guess, bound): bound[c] is the lowest linear value whose nearest 8-bit sRGB code is c + 1
+    (the decode of code c + 1/2); guess[i] is the nearest code of i / ENC_BINS, a lower bound of the
+    codes in bin i that the kernel corrects upwards against bound."""
+    bound = srgb.decode((np.arange(255) + 0.5) / 255.0)
+    x = np.arange(ENC_BINS + 1) / ENC_BINS
+    guess = np.searchsorted(bound, x, side="right").astype(np.uint8)
+    return np.ascontiguousarray(guess), np.ascontiguousarray(bound, np.float64)
+
+
+_GUESS, _BOUND = _encode_tables()
+
+
+def _ptr(a: np.ndarray) -> int:
+    return a.ctypes.data
+
+
+class Kernel:
+    def __init__(self, cell, pix, area, cell_area_px, width: int, height: int, linear: bool):
+        if width * height * 3 >= 2 ** 31:
+            raise ValueError(f"source size {width} x {height} is too large for the kernel")
+        self._lib = library()
+        self.linear = linear
+        self.cells = len(cell_area_px)
+        cell, pix, area = np.asarray(cell, np.int64), np.asarray(pix, np.int64), np.asarray(area, float)
+        full = area >= FULL
+        # runs of full pixels: consecutive pixels of one cell in one row (input sorted by cell, pixel)
+        fc, fp = cell[full], pix[full]
+        brk = np.ones(len(fp), bool)
+        brk[1:] = (fc[1:] != fc[:-1]) | (fp[1:] != fp[:-1] + 1) | (fp[1:] // width != fp[:-1] // width)
+        starts = np.flatnonzero(brk)
+        ends = np.concatenate([starts[1:], [len(fp)]]).astype(np.int64)
+        order = np.argsort(fp[starts], kind="stable")
+        self._run_pix = np.ascontiguousarray(fp[starts][order], np.int32)
+        self._run_len = np.ascontiguousarray((ends - starts)[order], np.int32)
+        self._run_cell = np.ascontiguousarray(fc[starts][order], np.int32)
+        pc, pp, pa = cell[~full], pix[~full], area[~full]
+        order = np.argsort(pp, kind="stable")
+        self._part_pix = np.ascontiguousarray(pp[order], np.int32)
+        self._part_cell = np.ascontiguousarray(pc[order], np.int32)
+        self._part_w = np.ascontiguousarray(pa[order], np.float32)
+        with np.errstate(divide="ignore"):
+            inv = np.where(cell_area_px > 0, 1.0 / np.asarray(cell_area_px, float), 0.0)
+        self._inv_area = np.ascontiguousarray(inv, np.float64)
+        self._acc = np.zeros(3 * self.cells, np.float64)  # scratch, guarded by _call_lock
+        self._lut = np.ascontiguousarray(srgb.DECODE_LUT, np.float32)
+        self._call_lock = threading.Lock()
+        runs = (_ptr(self._run_pix), _ptr(self._run_len), _ptr(self._run_cell), len(self._run_pix))
+        parts = (_ptr(self._part_pix), _ptr(self._part_cell), _ptr(self._part_w), len(self._part_pix))
+        tail = (_ptr(self._inv_area), self.cells, _ptr(self._acc))
+        if linear:
+            self._fn = self._lib.lr_apply_linear
+            self._head = (_ptr(self._lut),) + runs + parts + tail + (_ptr(_GUESS), _ptr(_BOUND))
+        else:
+            self._fn = self._lib.lr_apply_gamma
+            self._head = runs + parts + tail
+
+    def __call__(self, image: np.ndarray) -> np.ndarray:
+        """(cells, 3) uint8 from a C-contiguous (h, w, 3) uint8 image (checked by the caller)."""
+        out = np.empty((self.cells, 3), np.uint8)
+        with self._call_lock:
+            self._fn(image.ctypes.data, *self._head, out.ctypes.data)
+        return out

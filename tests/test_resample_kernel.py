@@ -1,0 +1,73 @@
+"""The C resampling kernel (resample/kernel.c via native.py) against the numpy operator it replaces."""
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from latpanel.errors import RuntimeFailure
+from latpanel.layout import load_layout
+from latpanel.resample import Resampler, native
+
+ROOT = Path(__file__).resolve().parents[1]
+LAYOUTS = {n: load_layout(str(ROOT / "hw_layouts" / f"{n}.json")) for n in ("hex256", "quad1024")}
+
+
+@pytest.mark.parametrize("name", ["hex256", "quad1024"])
+@pytest.mark.parametrize("fit", ["contain", "cover"])
+@pytest.mark.parametrize("linear", [True, False])
+@pytest.mark.parametrize("size", [(320, 180), (123, 257)])
+def test_kernel_matches_numpy_operator(name, fit, linear, size):
+    w, h = size
+    r = Resampler(LAYOUTS[name], w, h, fit=fit, linear=linear)
+    rng = np.random.default_rng(w * 7 + h + linear)
+    for img in (rng.integers(0, 256, (h, w, 3), np.uint8),
+                np.full((h, w, 3), 255, np.uint8), np.zeros((h, w, 3), np.uint8)):
+        got, ref = r(img).astype(int), r.apply_reference(img).astype(int)
+        assert got.shape == (LAYOUTS[name].cells_total, 3)
+        assert np.abs(got - ref).max() <= 1
+
+
+def test_kernel_accepts_non_contiguous_image_and_does_not_modify_it():
+    r = Resampler(LAYOUTS["hex256"], 64, 48)
+    big = np.random.default_rng(1).integers(0, 256, (48, 128, 3), np.uint8)
+    view = big[:, ::2]
+    before = view.copy()
+    assert np.abs(r(view).astype(int) - r.apply_reference(view).astype(int)).max() <= 1
+    assert (view == before).all()
+
+
+def test_encode_tables_give_nearest_code():
+    from latpanel.resample import srgb
+    lin = np.concatenate([np.linspace(0, 1, 100_001), srgb.DECODE_LUT.astype(float)])
+    ref = srgb.encode8(lin)
+    # the kernel's rule: a lower-bound guess from the 4096-bin table, then at most one step up
+    guess, bound = native._GUESS, native._BOUND
+    x = lin[lin < 1.0]
+    c = guess[(x * native.ENC_BINS).astype(int)].astype(int)
+    assert (c <= np.searchsorted(bound, x, side="right")).all()
+    c += (c < 255) & (x >= bound[np.minimum(c, 254)])
+    assert (c == np.searchsorted(bound, x, side="right")).all()
+    c = np.concatenate([c, np.full((lin >= 1.0).sum(), 255)])
+    ref = np.concatenate([ref[lin < 1.0], ref[lin >= 1.0]])
+    assert np.abs(c - ref.astype(int)).max() <= 1
+    assert (srgb.encode8(srgb.DECODE_LUT) == np.arange(256)).all()
+    r = Resampler(LAYOUTS["hex256"], 32, 32, fit="stretch")
+    for v in range(256):
+        assert (r(np.full((32, 32, 3), v, np.uint8)) == v).all(), v
+
+
+def test_build_failure_is_a_clear_error(monkeypatch, tmp_path):
+    monkeypatch.setattr(native, "LIBRARY", tmp_path / "missing" / "libresample.so")
+    monkeypatch.setenv("PATH", str(tmp_path))  # no make
+    with pytest.raises(RuntimeFailure, match="resampling kernel"):
+        native.build_library()
+
+
+def test_stale_library_is_rebuilt(tmp_path):
+    lib = native.build_library()
+    old = lib.stat().st_mtime
+    src = native.SOURCES[0]
+    os.utime(lib, (old - 3600, src.stat().st_mtime - 3600))
+    assert native.build_library() == lib
+    assert lib.stat().st_mtime >= src.stat().st_mtime
