@@ -71,3 +71,14 @@ def test_stale_library_is_rebuilt(tmp_path):
     os.utime(lib, (old - 3600, src.stat().st_mtime - 3600))
     assert native.build_library() == lib
     assert lib.stat().st_mtime >= src.stat().st_mtime
+
+
+@pytest.mark.parametrize("size", [(16, 16), (12, 8), (1, 1)])
+def test_pictures_smaller_than_a_cell_still_resample(size):
+    # no pixel lies wholly inside any cell: no full-coverage runs at all, only partial pixels
+    w, h = size
+    r = Resampler(LAYOUTS["hex256"], w, h)
+    img = np.random.default_rng(5).integers(0, 256, (h, w, 3), dtype=np.uint8)
+    assert np.abs(r(img).astype(int) - r.apply_reference(img).astype(int)).max() <= 1
+    white = r(np.full((h, w, 3), 255, np.uint8))
+    assert white.max() == 255

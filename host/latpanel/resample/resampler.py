@@ -86,7 +86,7 @@ class Resampler:
         brk = np.ones(len(fp), bool)
         brk[1:] = (fc[1:] != fc[:-1]) | (fp[1:] != fp[:-1] + 1) | (fp[1:] // W != fp[:-1] // W)
         starts = np.flatnonzero(brk)
-        ends = np.concatenate([starts[1:], [len(fp)]])
+        ends = np.append(starts[1:], len(fp)) if len(starts) else starts  # no full pixel: no runs
         rc, row = fc[starts], fp[starts] // W
         a, b = fp[starts] % W, fp[ends - 1] % W + 1
         strip, local = row // STRIP, row % STRIP
