@@ -1,0 +1,133 @@
+"""Finding panels: serial ports (pyserial's list_ports), the ptys of running `latpanel sim`
+processes, and HID devices (hidapi's enumerate), each probed with HELLO for a short time.
+
+Only vendor-defined HID devices (usage page 0xFF00 and above) are probed: keyboards and mice are
+listed but never written to. A simulator's pty is found through /proc (a `latpanel sim` process of
+this user holding /dev/pts/N open beyond its standard streams), so other terminals are never probed.
+"""
+from __future__ import annotations
+
+import os
+import re
+from concurrent.futures import ThreadPoolExecutor
+
+from ..errors import UserError
+
+PROBE_TIMEOUT = 0.5
+BOARDS = {1: "host port (simulator)", 2: "STM32F405/407"}
+
+
+def serial_ports() -> list[dict]:
+    from serial.tools import list_ports
+
+    out = []
+    for p in list_ports.comports():
+        out.append({"kind": "serial", "port": p.device, "vid": _hex(p.vid), "pid": _hex(p.pid),
+                    "serial": p.serial_number, "description": p.description if p.description != "n/a" else None})
+    return out
+
+
+def sim_ptys() -> list[dict]:
+    out = []
+    me = os.getuid()
+    for pid in (d for d in os.listdir("/proc") if d.isdigit()):
+        try:
+            if os.stat(f"/proc/{pid}").st_uid != me:
+                continue
+            with open(f"/proc/{pid}/cmdline", "rb") as f:
+                argv = [a.decode(errors="replace") for a in f.read().split(b"\0") if a]
+            if not _is_sim(argv):
+                continue
+            for fd in os.listdir(f"/proc/{pid}/fd"):
+                if int(fd) < 3:
+                    continue
+                target = os.readlink(f"/proc/{pid}/fd/{fd}")
+                if re.fullmatch(r"/dev/pts/\d+", target):
+                    out.append({"kind": "serial", "port": target, "vid": None, "pid": None, "serial": None,
+                                "description": f"latpanel sim (pid {pid})"})
+        except (OSError, ValueError):
+            continue
+    seen, unique = set(), []
+    for p in out:
+        if p["port"] not in seen:
+            seen.add(p["port"])
+            unique.append(p)
+    return unique
+
+
+def _is_sim(argv: list[str]) -> bool:
+    for k, a in enumerate(argv):
+        if (os.path.basename(a) == "latpanel" or a == "latpanel" or a.endswith("latpanel/__main__.py")) \
+                and "sim" in argv[k + 1:k + 2]:
+            return True
+        if a == "-m" and argv[k + 1:k + 3] == ["latpanel", "sim"]:
+            return True
+    return False
+
+
+def hid_devices() -> list[dict]:
+    try:
+        import hid
+
+        devices = hid.enumerate()
+    except Exception:  # no hidapi backend, no permission: nothing to list
+        return []
+    out = []
+    for d in devices:
+        path = d.get("path", b"")
+        path = path.decode(errors="replace") if isinstance(path, bytes) else str(path)
+        out.append({"kind": "hid", "port": f"hid:path={path}", "vid": _hex(d.get("vendor_id")),
+                    "pid": _hex(d.get("product_id")), "serial": d.get("serial_number") or None,
+                    "description": d.get("product_string") or None,
+                    "_probe": (d.get("usage_page") or 0) >= 0xFF00})
+    return out
+
+
+def _hex(v) -> str | None:
+    return None if v is None else f"{int(v):04x}"
+
+
+def probe(port: str, timeout: float = PROBE_TIMEOUT) -> dict | None:
+    """{"board", "layout_id", "cells"} when the device on port answers HELLO in time, else None."""
+    from .session import NoAnswer, Session, WrongPanel
+    from .transport import PortUnavailable, TransportGone, open_transport
+
+    s = Session(lambda: open_transport(port), hello_timeout=timeout, reconnect=False)
+    try:
+        info = s.open()
+    except (PortUnavailable, NoAnswer, WrongPanel, TransportGone, OSError):
+        return None
+    finally:
+        s._drop_transport()
+    return {"board": BOARDS.get(info.board_id, f"unknown ({info.board_id})"), "board_id": info.board_id,
+            "layout_id": f"{info.layout_id:08x}", "cells": info.cells_per_module * info.module_count}
+
+
+def discover(timeout: float = PROBE_TIMEOUT, extra: tuple = ()) -> list[dict]:
+    ports = serial_ports() + sim_ptys() + hid_devices()
+    known = {p["port"] for p in ports}
+    ports += [{"kind": "serial", "port": e, "vid": None, "pid": None, "serial": None, "description": "given"}
+              for e in extra if e not in known]
+    todo = [p for p in ports if p.pop("_probe", True)]
+    with ThreadPoolExecutor(max_workers=max(1, min(16, len(todo)))) as pool:
+        answers = list(pool.map(lambda p: probe(p["port"], timeout), todo))
+    for p in ports:
+        p.update({"board": None, "board_id": None, "layout_id": None, "cells": None})
+    for p, a in zip(todo, answers):
+        if a:
+            p.update(a)
+    return ports
+
+
+def pick(layout_id: str, timeout: float = PROBE_TIMEOUT, ports: list[dict] | None = None) -> str:
+    """The one port whose panel has this layout id; UserError for none or several."""
+    ports = discover(timeout) if ports is None else ports
+    match = [p["port"] for p in ports if p.get("layout_id") == layout_id]
+    if len(match) == 1:
+        return match[0]
+    if not match:
+        others = [f"{p['port']} ({p['layout_id']})" for p in ports if p.get("layout_id")]
+        seen = f"; panels seen: {', '.join(others)}" if others else ""
+        raise UserError(f"--port auto: no panel with layout id {layout_id} answered{seen}")
+    raise UserError(f"--port auto: {len(match)} panels have layout id {layout_id} ({', '.join(match)}); "
+                    f"choose one with --port")

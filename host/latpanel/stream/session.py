@@ -1,0 +1,429 @@
+"""A streaming session with one panel: handshake, layout check, credits, newest frame wins,
+keep-alive, reconnect, a black frame at the end, and the figures of the run.
+
+    s = Session(lambda: open_transport(port), layout_id="17b9...", cells=256)
+    s.open()                      # flush, HELLO -> INFO, layout check; NoAnswer / WrongLayout
+    s.submit(cells)               # the newest frame; an unsent older one is dropped (counted)
+    s.pump(until)                 # send when a credit allows, read replies, keep-alive, poll
+    s.close(black=True)           # a black frame (unless keep), then the link is closed
+    s.summary()
+
+Credits (SPEC section 4): every ACK, NAK and CREDIT names a host packet (acked_seq / last_seq) and
+carries the free receive buffers after the device handled it; STATS counts as of the GET_STATS it
+answers, INFO as of HELLO (frame_buffers). The session keeps the newest such reply and computes
+available = credits - (frames it started with packets after that packet); it starts a frame only
+when available > 0. Sequence numbers are kept unwrapped (ints) inside and sent mod 65536.
+
+Accounting: frames_submitted + keepalives + exit_frames = frames_sent + frames_dropped (stale frames,
+never sent; keep-alive resends and the black exit frame are sent but not submitted);
+frames_sent = frames_acked + frames_naked + frames_unanswered (lost on the line or with a device
+that went away). frames_shown counts frames that a CREDIT or STATS reported on the LEDs; latency is
+from writing a frame's first byte to the CREDIT that reports it on the LEDs.
+"""
+from __future__ import annotations
+
+import time
+from collections import Counter, deque
+from collections.abc import Callable
+
+from ..protocol import PROTOCOL_VERSION, Packet, StreamDecoder, decode_packet, wire
+from ..protocol.constants import ErrorCode, MsgType, PixelFormat
+from ..protocol.errors import ProtocolError
+from ..protocol.messages import Ack, Credit, GetStats, Hello, Info, Nak, SetBrightness, Stats
+from .transport import PortUnavailable, Transport, TransportGone
+
+NO_FRAME = 0xFFFF
+
+
+class NoAnswer(Exception):
+    """The port opened but nothing answered HELLO with INFO in time."""
+
+
+class WrongPanel(Exception):
+    """The panel answered, but it is not one this session can stream to (layout id, size, version)."""
+
+
+class DeviceGone(Exception):
+    """The device went away and did not come back within the reconnect timeout."""
+
+
+class _Frame:
+    __slots__ = ("frame_id", "first_seq", "t_sent", "keepalive", "state")
+
+    def __init__(self, frame_id, first_seq, t_sent, keepalive):
+        self.frame_id, self.first_seq, self.t_sent, self.keepalive = frame_id, first_seq, t_sent, keepalive
+        self.state = "sent"  # -> acked | naked; acked -> shown
+
+
+class Session:
+    def __init__(self, open_transport: Callable[[], Transport], layout_id: str | None = None,
+                 cells: int | None = None, *, force: bool = False, fmt: int = PixelFormat.RGB888,
+                 hello_timeout: float = 1.0, keepalive_s: float | None = 1.0, poll_s: float = 0.25,
+                 reconnect: bool = True, reconnect_timeout: float = 30.0, backoff: tuple = (0.05, 2.0),
+                 clock: Callable[[], float] = time.monotonic, read_slice: float = 0.002) -> None:
+        self._open_transport = open_transport
+        self.layout_id = layout_id
+        self.cells = cells
+        self.force = force
+        self.fmt = PixelFormat(fmt)
+        self.hello_timeout = hello_timeout
+        self.keepalive_s = keepalive_s
+        self.poll_s = poll_s
+        self.reconnect_enabled = reconnect
+        self.reconnect_timeout = reconnect_timeout
+        self.backoff = backoff
+        self.clock = clock
+        self.read_slice = read_slice
+        self.transport: Transport | None = None
+        self.info: Info | None = None
+        self.last_stats: Stats | None = None
+        self.forced_mismatch = False
+        self._decoder = StreamDecoder(1024)
+        self._seq = 0  # next unwrapped sequence number
+        self._frame_id = 0
+        self._frames: dict[int, _Frame] = {}
+        self._starts: deque[int] = deque()  # first seqs of frames started after the reference reply
+        self._ref_seq = -1
+        self._ref_credits = 0
+        self._stats_asked: deque[int] = deque()
+        self._last_reply = 0.0
+        self._last_poll = 0.0
+        self._last_frame_t = 0.0
+        self.pending = None  # the newest frame not yet sent
+        self._pending_keepalive = False
+        self.last_cells = None  # the newest frame sent (for keep-alive and after a reconnect)
+        # figures
+        self.frames_submitted = 0
+        self.frames_dropped = 0
+        self.frames_sent = 0
+        self.keepalives = 0
+        self.frames_acked = 0
+        self.frames_naked = 0
+        self.frames_shown = 0
+        self.naks: Counter = Counter()
+        self.latencies: list[float] = []
+        self.bytes_written = 0
+        self.reconnects = 0
+        self.exit_frames = 0  # the black frame at close
+        self.acked_before_close = None
+        self.max_in_flight = 0  # frames started beyond the reference reply, at most (<= its credits)
+        self.credit_violations = 0  # frames started with available <= 0: must stay 0
+        self.t_open = None
+        self._settings: list = []  # settings messages, resent after a reconnect
+        self.on_sent: Callable | None = None  # on_sent(frame_id, cells, keepalive) after each frame
+
+    # ---- connection
+    def open(self) -> Info:
+        """Open the link and handshake; PortUnavailable, NoAnswer or WrongPanel when that fails."""
+        self.transport = self._open_transport()
+        try:
+            self._handshake()
+        except BaseException:
+            self._drop_transport()
+            raise
+        self.t_open = self.clock()
+        return self.info
+
+    def _drop_transport(self) -> None:
+        if self.transport is not None:
+            self.transport.close()
+            self.transport = None
+
+    def _handshake(self) -> None:
+        t = self.transport
+        self._decoder = StreamDecoder(1024)
+        self._write(b"\x00")  # flush (SPEC section 1)
+        deadline = self.clock() + self.hello_timeout
+        next_hello = 0.0
+        hello_seqs = []
+        info = None
+        while info is None:
+            now = self.clock()
+            if now >= deadline:
+                raise NoAnswer(f"no answer from {t.name} within {self.hello_timeout:g} s (no INFO to HELLO)")
+            if now >= next_hello:  # resent: a panel that is still booting drops what came early
+                hello_seqs.append(self._seq)
+                self._write(wire(Hello(PROTOCOL_VERSION), self._seq & 0xFFFF))
+                self._seq += 1
+                next_hello = now + 0.25
+            for ev in self._decoder.feed(t.read(min(0.02, max(0.0, deadline - now)))):
+                if not isinstance(ev, Packet):
+                    continue
+                if ev.type < 0x80:
+                    raise WrongPanel(f"{t.name} is looped back: received a host message (type 0x{ev.type:02x})")
+                try:
+                    msg = decode_packet(ev)
+                except ProtocolError:
+                    continue
+                if isinstance(msg, Info):
+                    info = msg
+                elif isinstance(msg, Nak) and msg.error == ErrorCode.BAD_VERSION:
+                    raise WrongPanel(f"the panel on {t.name} does not speak protocol version {PROTOCOL_VERSION}")
+        if info.protocol_version != PROTOCOL_VERSION:
+            raise WrongPanel(f"the panel on {t.name} speaks protocol version {info.protocol_version}, "
+                             f"not {PROTOCOL_VERSION}")
+        panel_id = f"{info.layout_id:08x}"
+        panel_cells = info.cells_per_module * info.module_count
+        if self.layout_id is not None and panel_id != self.layout_id:
+            if not self.force:
+                raise WrongPanel(f"the panel on {t.name} has layout id {panel_id}, not {self.layout_id} "
+                                 f"(the layout given); --force streams anyway")
+            self.forced_mismatch = True
+        if self.cells is not None and panel_cells != self.cells:
+            raise WrongPanel(f"the panel on {t.name} has {panel_cells} cells, the layout {self.cells}")
+        if not info.pixel_formats >> (self.fmt - 1) & 1:
+            raise WrongPanel(f"the panel on {t.name} does not take pixel format {self.fmt.name}")
+        self.info = info
+        self._decoder = StreamDecoder(max(1024, info.max_payload))
+        # INFO answers HELLO: frame_buffers free as of the first HELLO (later HELLOs start no frame)
+        self._ref_seq, self._ref_credits = hello_seqs[0], info.frame_buffers
+        self._starts.clear()
+        self._stats_asked.clear()
+        self._last_reply = self.clock()
+
+    def set_brightness(self, value: int) -> None:
+        """SET_BRIGHTNESS now, and again after every reconnect (a replugged panel may have reset)."""
+        self._settings = [m for m in self._settings if not isinstance(m, SetBrightness)] + [SetBrightness(int(value))]
+        self._write(wire(self._settings[-1], self._next_seq()))
+
+    # ---- frames
+    def submit(self, cells, keepalive: bool | str = False) -> None:
+        """Make cells the frame to send next; an unsent older one is dropped (newest frame wins).
+        keepalive: True for a resend of the last frame, "exit" for the black frame at close."""
+        if self.pending is not None and not self._pending_keepalive:
+            self.frames_dropped += 1
+        self.pending = cells
+        self._pending_keepalive = keepalive
+        if not keepalive:
+            self.frames_submitted += 1
+
+    @property
+    def available(self) -> int:
+        return self._ref_credits - len(self._starts)
+
+    @property
+    def in_flight(self) -> int:
+        return sum(1 for f in self._frames.values() if f.state == "sent")
+
+    def can_send(self) -> bool:
+        return self.transport is not None and self.pending is None and self.available > 0
+
+    def pump(self, until: float) -> None:
+        """Until the clock reaches `until`: send the pending frame when a credit allows, read and
+        handle replies, keep the picture alive, poll when replies are overdue; reconnect if the
+        device went away (DeviceGone after reconnect_timeout)."""
+        while True:
+            try:
+                self._pump_once(until)
+            except TransportGone as exc:
+                self._reconnect(exc)
+                continue
+            if self.clock() >= until:
+                return
+
+    def _pump_once(self, until: float) -> None:
+        now = self.clock()
+        if (self.pending is None and self.last_cells is not None and self.keepalive_s is not None
+                and now - self._last_frame_t >= self.keepalive_s):
+            self.submit(self.last_cells, keepalive=True)
+        if self.pending is not None and self.available > 0:
+            self._send_pending()
+        elif now - self._last_reply >= self.poll_s and now - self._last_poll >= self.poll_s and \
+                (self.pending is not None or self.in_flight):
+            self._poll()
+        wait = max(0.0, min(self.read_slice, until - self.clock()))
+        self._handle(self.transport.read(wait))
+
+    def _next_seq(self) -> int:
+        s = self._seq & 0xFFFF
+        self._seq += 1
+        return s
+
+    def _write(self, data: bytes) -> None:
+        self.transport.write(data)
+        self.bytes_written += len(data)
+
+    def _send_pending(self) -> None:
+        from ..protocol.frames import frame_packets
+
+        cells, keepalive = self.pending, self._pending_keepalive
+        if self.available <= 0:
+            self.credit_violations += 1
+        self._frame_id = (self._frame_id + 1) % NO_FRAME  # 0 ... 0xFFFE
+        fid = self._frame_id
+        old = self._frames.pop(fid, None)
+        del old
+        first = self._seq
+        out = b"".join(wire(m, self._next_seq()) for m in
+                       frame_packets(fid, cells, self.fmt, self.info.max_payload))
+        self._starts.append(first)
+        self.max_in_flight = max(self.max_in_flight, len(self._starts))
+        t = self.clock()
+        self._frames[fid] = _Frame(fid, first, t, keepalive)
+        if len(self._frames) > 4096:  # forget the oldest (resolved long ago, or lost)
+            for k in list(self._frames)[:1024]:
+                del self._frames[k]
+        self.pending = None
+        self._pending_keepalive = False
+        self.frames_sent += 1
+        if keepalive == "exit":
+            self.exit_frames += 1
+        elif keepalive:
+            self.keepalives += 1
+        self._last_frame_t = t
+        self.last_cells = cells
+        self._write(out)
+        if self.on_sent is not None:
+            self.on_sent(fid, cells, keepalive)
+
+    def _poll(self) -> None:
+        """No reply for poll_s with work waiting: ask STATS (a lost CREDIT, or a link that was
+        down); the flush in front ends a packet that a cut link may have left half-sent."""
+        self._stats_asked.append(self._seq)
+        self._write(b"\x00" + wire(GetStats(), self._next_seq()))
+        self._last_poll = self.clock()
+
+    def _unwrap(self, s16: int) -> int:
+        last = self._seq - 1
+        return last - ((last - s16) & 0xFFFF)
+
+    def _reference(self, seq: int, credits: int) -> None:
+        if seq < self._ref_seq:
+            return  # an older reply than the one in use
+        self._ref_seq, self._ref_credits = seq, credits
+        while self._starts and self._starts[0] <= seq:
+            self._starts.popleft()
+
+    def _handle(self, data: bytes) -> None:
+        if not data:
+            return
+        for ev in self._decoder.feed(data):
+            if not isinstance(ev, Packet):
+                continue  # line noise on the way back; the device's counters see the rest
+            try:
+                msg = decode_packet(ev)
+            except ProtocolError:
+                continue
+            self._last_reply = self.clock()
+            if isinstance(msg, Ack):
+                self._reference(self._unwrap(msg.acked_seq), msg.credits)
+                if msg.acked_type == MsgType.PRESENT:
+                    f = self._frames.get(msg.frame_id)
+                    if f is not None and f.state == "sent":
+                        f.state = "acked"
+                        self.frames_acked += 1
+            elif isinstance(msg, Nak):
+                try:
+                    self.naks[ErrorCode(msg.error).name] += 1
+                except ValueError:
+                    self.naks[f"code {msg.error}"] += 1
+                if msg.acked_type != 0:  # 0: a packet the device could not read, no point in the stream
+                    self._reference(self._unwrap(msg.acked_seq), msg.credits)
+                f = self._frames.get(msg.frame_id) if msg.frame_id != NO_FRAME else None
+                if f is not None and f.state == "sent":
+                    f.state = "naked"
+                    self.frames_naked += 1
+            elif isinstance(msg, Credit):
+                self._reference(self._unwrap(msg.last_seq), msg.credits)
+                self._shown(msg.shown_frame_id, latency=True)
+            elif isinstance(msg, Stats):
+                self.last_stats = msg
+                if self._stats_asked:
+                    self._reference(self._stats_asked.popleft(), msg.credits)
+                self._shown(msg.shown_frame_id, latency=False)
+            elif isinstance(msg, Info):
+                self.info = msg  # a HELLO answered late
+
+    def _shown(self, fid: int, latency: bool) -> None:
+        f = self._frames.get(fid)
+        if f is None or f.state != "acked":
+            return
+        f.state = "shown"
+        self.frames_shown += 1
+        if latency:
+            self.latencies.append(self.clock() - f.t_sent)
+
+    # ---- reconnect
+    def _reconnect(self, exc: Exception) -> None:
+        if not self.reconnect_enabled:
+            raise DeviceGone(str(exc)) from None
+        self._drop_transport()
+        if self.pending is None and self.last_cells is not None:
+            self.submit(self.last_cells, keepalive=True)  # the picture comes back after replug
+        deadline = self.clock() + self.reconnect_timeout
+        delay, most = self.backoff
+        last = exc
+        while self.clock() < deadline:
+            time.sleep(min(delay, max(0.0, deadline - self.clock())))
+            delay = min(delay * 2, most)
+            try:
+                self.transport = self._open_transport()
+                self._handshake()
+            except (PortUnavailable, NoAnswer, TransportGone) as e:
+                self._drop_transport()
+                last = e
+                continue
+            self.reconnects += 1
+            try:
+                for msg in self._settings:
+                    self._write(wire(msg, self._next_seq()))
+            except TransportGone as e:
+                self._drop_transport()
+                last = e
+                continue
+            return
+        raise DeviceGone(f"the device went away and did not come back within {self.reconnect_timeout:g} s "
+                         f"({last})")
+
+    # ---- the end
+    def drain(self, timeout: float = 1.0) -> None:
+        """Until the pending frame is sent and every sent frame answered (or timeout)."""
+        deadline = self.clock() + timeout
+        while self.clock() < deadline and (self.pending is not None or self.in_flight):
+            self.pump(min(deadline, self.clock() + 0.01))
+
+    def close(self, black: bool = True, timeout: float = 1.0) -> None:
+        if self.transport is None:
+            return
+        try:
+            self.drain(timeout)
+            self.acked_before_close = self.frames_acked
+            if black and self.info is not None and self.cells is not None:
+                import numpy as np
+
+                self.keepalive_s = None
+                self.submit(np.zeros((self.cells, 3), np.uint8), keepalive="exit")
+                self.drain(timeout)
+        except (DeviceGone, TransportGone):
+            pass
+        finally:
+            self._drop_transport()
+
+    def summary(self, elapsed: float | None = None, link_bytes_per_s: float | None = None) -> dict:
+        import numpy as np
+
+        if elapsed is None:
+            elapsed = self.clock() - self.t_open if self.t_open is not None else 0.0
+        lat = np.array(self.latencies) * 1000
+        return {
+            "frames_submitted": self.frames_submitted,
+            "frames_sent": self.frames_sent,
+            "frames_acked": self.frames_acked,
+            "frames_dropped": self.frames_dropped,
+            "frames_naked": self.frames_naked,
+            "frames_unanswered": self.frames_sent - self.frames_acked - self.frames_naked,
+            "frames_shown": self.frames_shown,
+            "keepalives": self.keepalives,
+            "naks": dict(sorted(self.naks.items())),
+            "exit_frames": self.exit_frames,
+            "fps": (self.frames_acked if self.acked_before_close is None else self.acked_before_close)
+            / elapsed if elapsed > 0 else 0.0,
+            "link_utilization": (self.bytes_written / elapsed / link_bytes_per_s
+                                 if link_bytes_per_s and elapsed > 0 else None),
+            "latency_ms": {"p50": float(np.percentile(lat, 50)) if len(lat) else None,
+                           "p99": float(np.percentile(lat, 99)) if len(lat) else None},
+            "bytes_written": self.bytes_written,
+            "elapsed_s": elapsed,
+            "reconnects": self.reconnects,
+            "max_in_flight": self.max_in_flight,
+        }
