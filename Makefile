@@ -65,6 +65,8 @@ demo: setup
 	$(LATPANEL) layout export hw_layouts/quad1024.json --format csv -o $(BUILD)/demo/quad1024-pnp.csv
 	$(LATPANEL) layout export hw_layouts/quad1024.json --format c -o $(BUILD)/demo/quad1024_layout.h
 	$(LATPANEL) lattice show --cells 576 --a 155 -o $(BUILD)/demo/L576-155.png
+	$(PY) -c 'from latpanel.resample.raster import main; main()' $(BUILD)/demo \
+	    hw_layouts/hex256.json hw_layouts/quad1024.json hw_layouts/rect512.json
 	$(PY) -m latpanel.sim.demo --layout hw_layouts/quad1024.json --image demo/astronaut.png \
 	    -o $(BUILD)/demo/quad1024-sim.png
 	@echo "demo pictures and exports are in $(BUILD)/demo/"

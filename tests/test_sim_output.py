@@ -81,14 +81,26 @@ def test_demo_streams_a_picture_and_writes_it_beside_the_source(tmp_path, monkey
     assert im is not None and im.shape[1] > 2 * im.shape[0] * 0.8
 
 
-def test_demo_samples_the_nearest_pixel_at_each_centre(layout):
+def test_demo_resamples_each_cell_by_area(layout):
     image = np.zeros((100, 100, 3), np.uint8)
     image[:50, :, 2] = 255  # top half red (BGR)
-    from latpanel.sim.demo import sample_at_centres
+    from latpanel.sim.demo import resample_cells
 
-    cells = sample_at_centres(layout, image)
+    cells = resample_cells(layout, image)
     ys = np.array([to_mm(layout, p)[1] for p in centres(layout)])
     h = layout.panel_mm[1]
-    top = ys > h / 2 + 1
-    bottom = ys < h / 2 - 1
+    top = ys > h / 2 + 10
+    bottom = ys < h / 2 - 10
     assert (cells[top, 0] == 255).all() and (cells[bottom, 0] == 0).all()
+    middle = ~top & ~bottom
+    assert (cells[middle, 0] > 0).any() and (cells[middle, 0] < 255).any()  # cells across the edge mix
+
+
+def test_square_grid_has_the_cell_count_in_pixels():
+    from latpanel.sim.demo import square_grid
+
+    image = np.random.default_rng(1).integers(0, 256, (90, 160, 3), dtype=np.uint8)
+    grid = square_grid(image, 1024, 320, 320)
+    assert grid.shape == (320, 320, 3)
+    blocks = grid[::10, ::10]  # 32 x 32 pixels of 10 x 10
+    assert np.array_equal(np.repeat(np.repeat(blocks, 10, 0), 10, 1), grid)

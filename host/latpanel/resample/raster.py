@@ -147,22 +147,54 @@ def fig15_cells() -> np.ndarray:
     return rasterize(layout, FIG15_SHAPES)
 
 
-def draw_fig15(path) -> np.ndarray:
-    """Draw Fig. 15 (cells filled in the shapes' colours, the shapes outlined) to a PNG; returns colours."""
+def draw_shapes(layout, shapes, path, scale: float = 8.0) -> np.ndarray:
+    """Rasterize shapes onto the layout's cells and draw them to a PNG (cells filled in the shapes'
+    colours, the shapes outlined on top); returns the cell colours."""
     from ..canvas import Canvas
 
-    layout = fig15_layout()
-    colours = rasterize(layout, FIG15_SHAPES)
-    s = FIG15_SIZE_MM
-    canvas = Canvas(0, 0, s, s, 8.0, margin_px=20, background=(255, 255, 255))
+    colours = rasterize(layout, shapes)
+    w, h = layout.panel_mm
+    canvas = Canvas(0, 0, w, h, scale, margin_px=20, background=(255, 255, 255))
     mm = np.array(layout.size_mm) / layout.cells
     for poly, col in zip(geometry.cells(layout), colours):
         pts = np.array([[float(x), float(y)] for x, y in poly]) * mm
         fill = tuple(int(c) for c in col) if col.any() else (235, 238, 242)
         canvas.polygon(pts, fill=fill, outline=(120, 130, 150))
-    tri = FIG15_SHAPES[0]
-    canvas.polygon(list(tri[1:4]), outline=(0, 0, 0), width=2)
-    circ = FIG15_SHAPES[1]
-    canvas.circle(circ[1], circ[2], (0, 0, 0), 2)
+    for shape in shapes:
+        if shape[0] == "circle":
+            canvas.circle(shape[1], shape[2], (0, 0, 0), 2)
+        elif shape[0] == "triangle":
+            canvas.polygon(list(shape[1:4]), outline=(0, 0, 0), width=2)
+        else:
+            canvas.line(shape[1], shape[2], (0, 0, 0), 1)
     canvas.save(path)
     return colours
+
+
+def draw_fig15(path) -> np.ndarray:
+    """Draw Fig. 15 (a triangle and a circle on L(576, 155)) to a PNG; returns the cell colours."""
+    return draw_shapes(fig15_layout(), FIG15_SHAPES, path)
+
+
+def main(argv=None) -> int:
+    """Arguments OUT_DIR LAYOUT...: Fig. 15, and a triangle, a circle and a line drawn on each layout,
+    as PNGs (`make demo` runs it)."""
+    import sys
+    from pathlib import Path
+
+    from ..layout.load import load_layout
+
+    args = sys.argv[1:] if argv is None else argv
+    out = Path(args[0])
+    out.mkdir(parents=True, exist_ok=True)
+    draw_fig15(out / "fig15-L576-155.png")
+    for path in args[1:]:
+        layout = load_layout(path)
+        w, h = layout.panel_mm
+        shapes = [("triangle", (0.1 * w, 0.15 * h), (0.45 * w, 0.2 * h), (0.25 * w, 0.85 * h), (220, 40, 40)),
+                  ("circle", (0.7 * w, 0.6 * h), 0.22 * min(w, h), (40, 90, 220)),
+                  # a line as wide as the cell spacing lights a connected run of cells
+                  ("line", (0.05 * w, 0.95 * h), (0.95 * w, 0.05 * h), layout.min_dist_mm, (30, 160, 60))]
+        draw_shapes(layout, shapes, out / f"raster-{layout.name}.png", scale=3.0)
+    return 0
+

@@ -1,10 +1,11 @@
 """`python -m latpanel.sim.demo`: stream one picture to the simulated panel and take its picture.
 
 Opens `sim://LAYOUT?baud=…` (an in-process simulated panel behind a paced UART), checks the panel's
-layout id, samples the picture at the cell centres (the nearest pixel of the picture scaled to
-cover the panel and centre-cropped; issue 6 brings area-averaged resampling over each Voronoi
-cell), sends it as one RGB888 frame with the Python codec, waits until the panel reports it on the
-LEDs, and writes the perceived panel at physical scale beside the source picture.
+layout id, resamples the picture onto the cells (area average over each Voronoi cell in linear
+light, the picture covering the panel and centre-cropped), sends it as one RGB888 frame with the
+Python codec, waits until the panel reports it on the LEDs, and writes side by side the source, the
+panel as the simulator perceives it, and a square-grid panel with the same number of cells (the
+comparison of the paper's Fig. 13).
 """
 from __future__ import annotations
 
@@ -15,19 +16,28 @@ import time
 import numpy as np
 
 
-def sample_at_centres(layout, image_bgr: np.ndarray) -> np.ndarray:
-    """(cells, 3) uint8 RGB: for each cell the nearest pixel of the picture, scaled (conceptually)
-    to cover the panel and centre-cropped, like output.fit_picture."""
-    from ..layout.geometry import centres, to_mm
+def resample_cells(layout, image_bgr: np.ndarray) -> np.ndarray:
+    """(cells, 3) uint8 RGB: the area average of the picture over each cell, in linear light."""
+    from ..resample import Resampler
 
-    pw, ph = layout.panel_mm
     h, w = image_bgr.shape[:2]
-    k = max(w / pw, h / ph)  # picture px per panel mm
-    x0, y0 = (w - pw * k) / 2, (h - ph * k) / 2
-    pts = np.array([to_mm(layout, p) for p in centres(layout)])
-    u = np.clip(np.floor(x0 + pts[:, 0] * k).astype(int), 0, w - 1)
-    v = np.clip(np.floor(y0 + (ph - pts[:, 1]) * k).astype(int), 0, h - 1)
-    return np.ascontiguousarray(image_bgr[v, u, ::-1])
+    return Resampler(layout, w, h, fit="cover")(np.ascontiguousarray(image_bgr[:, :, ::-1]))
+
+
+def square_grid(image_bgr: np.ndarray, cells: int, width: int, height: int) -> np.ndarray:
+    """The picture on a square-pixel grid of about `cells` pixels of the panel's aspect, each the area
+    average in linear light, drawn at width x height: what a conventional panel would show."""
+    import cv2
+
+    from ..resample import srgb
+    from .output import fit_picture
+
+    cols = max(1, round((cells * width / height) ** 0.5))
+    rows = max(1, round(cells / cols))
+    src = fit_picture(image_bgr, width, height)
+    linear = cv2.LUT(src, srgb.DECODE_LUT)
+    grid = srgb.encode8(cv2.resize(linear, (cols, rows), interpolation=cv2.INTER_AREA))
+    return cv2.resize(grid, (width, height), interpolation=cv2.INTER_NEAREST)
 
 
 def stream_picture(url: str, layout, cells: np.ndarray, timeout: float = 10.0):
@@ -98,7 +108,7 @@ def main(argv=None) -> int:
         image = cv2.imread(args.image, cv2.IMREAD_COLOR)
         if image is None:
             raise UserError(f"{args.image}: not a readable picture")
-        cells = sample_at_centres(layout, image)
+        cells = resample_cells(layout, image)
         port, wire_bytes, seconds = stream_picture(f"sim://{args.layout}?baud={args.baud}", layout, cells)
         try:
             runner = port.runner
@@ -106,9 +116,12 @@ def main(argv=None) -> int:
             with runner.panel_lock:
                 perceived = np.array(runner.panel.perceived_uint8(), np.uint8)
             panel = pictures.compose(perceived)
-            source = fit_picture(image, *pictures.painter.size)
-            write_png(args.output, beside(source, panel, labels=[
-                "source picture", f"simulated panel: {layout.cells_total} cells, nearest sample at centres"]))
+            width, height = pictures.painter.size
+            source = fit_picture(image, width, height)
+            grid = square_grid(image, layout.cells_total, width, height)
+            write_png(args.output, beside(source, panel, grid, labels=[
+                "source picture", f"simulated lattice panel: {layout.cells_total} Voronoi cells",
+                f"square grid, {layout.cells_total} pixels"]))
         finally:
             port.close()
     except (UserError, RuntimeFailure) as exc:
