@@ -1,10 +1,10 @@
 """`latpanel info`: ask a panel who it is (HELLO -> INFO) and how it is doing (GET_STATS -> STATS)."""
 from __future__ import annotations
 
-import argparse
 import json
 import time
 
+from .cli_types import positive
 from .errors import RuntimeFailure, UserError
 
 DEFAULT_BAUD = 2_000_000  # the STM32F4 port's default (LP_STM32_BAUD); ignored by ptys and sockets
@@ -23,27 +23,13 @@ def register(groups) -> None:
                     "Exit 1 when there is no answer within the timeout.")
     info.add_argument("--port", required=True, metavar="PORT",
                       help="serial port or pyserial URL, e.g. /dev/ttyUSB0, /dev/pts/3, socket://host:7000")
-    info.add_argument("--baud", type=_positive(int), default=DEFAULT_BAUD, metavar="BAUD",
+    info.add_argument("--baud", type=positive(int), default=DEFAULT_BAUD, metavar="BAUD",
                       help=f"UART baud rate (default {DEFAULT_BAUD})")
-    info.add_argument("--timeout", type=_positive(float), default=3.0, metavar="S",
+    info.add_argument("--timeout", type=positive(float), default=3.0, metavar="S",
                       help="seconds to wait for both answers (default 3)")
     info.add_argument("--json", action="store_true",
                       help='print {"info": {...}, "stats": {...}} as JSON (layout_id as 8 hex digits)')
     info.set_defaults(handler=_info)
-
-
-def _positive(kind):
-    def parse(text: str):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a positive number, not {text!r}") from None
-        if not value > 0:
-            raise argparse.ArgumentTypeError(f"must be positive, not {text!r}")
-        return value
-
-    parse.__name__ = f"positive {kind.__name__}"
-    return parse
 
 
 def query(port: str, timeout: float, baud: int = DEFAULT_BAUD):

@@ -1,10 +1,10 @@
 """`latpanel lattice ...`: search, net, show."""
 from __future__ import annotations
 
-import argparse
 import json
 from fractions import Fraction
 
+from .cli_types import positive
 from .errors import UserError
 
 MAX_SEARCH_CELLS = 1 << 26  # the Korobov search holds n/2 int64 values per array: ~0.5 GB here
@@ -31,17 +31,6 @@ def parse_pair(text: str, what: str, kind=int):
         raise UserError(f"{what} {text!r}: expected two comma-separated numbers") from None
 
 
-def positive_int(text: str) -> int:
-    """argparse type: argparse names the option in the message."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} must be positive")
-    return value
-
-
 def register(groups) -> None:
     lattice = groups.add_parser("lattice", help="rank-1 lattice geometry and searches",
                                 description="Rank-1 lattice geometry: maximized-minimum-distance "
@@ -52,7 +41,7 @@ def register(groups) -> None:
     p = sub.add_parser("search", help="find the maximized-minimum-distance lattice of N points",
                        description="Search the lattice of N points with the largest minimum distance. "
                                    "Ties go to the smallest a, then the lexicographically smallest g.")
-    p.add_argument("--cells", "-n", type=positive_int, required=True, metavar="N", help="number of points")
+    p.add_argument("--cells", "-n", type=positive(int), required=True, metavar="N", help="number of points")
     p.add_argument("--family", choices=("korobov", "coprime", "general"), default="korobov",
                    help="korobov: g=(1,a); coprime: also gcd(n,a)=1; general: every rank-1 lattice")
     p.add_argument("--aspect", default="1:1", metavar="W:H",
@@ -64,23 +53,23 @@ def register(groups) -> None:
                        description="For base B: the Korobov lattice with n = B^2 points and the largest "
                                    "minimum distance that some shift n*Delta in [0,B)^2 makes a "
                                    "(0,2,2)-net (paper Table 1).")
-    p.add_argument("--base", "-b", type=positive_int, required=True, metavar="B")
+    p.add_argument("--base", "-b", type=positive(int), required=True, metavar="B")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(handler=cmd_net)
 
     p = sub.add_parser("show", help="draw a lattice: points, Voronoi cells, basis, circumcircle",
                        description="Draw a lattice like the paper's Fig. 5. Give --cells with --a or "
                                    "--g, or --cells alone to draw the search result, or --fibonacci K.")
-    p.add_argument("--cells", "-n", type=positive_int, metavar="N")
+    p.add_argument("--cells", "-n", type=positive(int), metavar="N")
     p.add_argument("--a", type=int, help="Korobov parameter: g = (1, a)")
     p.add_argument("--g", help="generator G1,G2")
-    p.add_argument("--fibonacci", type=positive_int, metavar="K", help="the Fibonacci lattice F_K")
+    p.add_argument("--fibonacci", type=positive(int), metavar="K", help="the Fibonacci lattice F_K")
     p.add_argument("--family", choices=("korobov", "coprime", "general"), default="korobov",
                    help="family to search when neither --a nor --g is given")
     p.add_argument("--aspect", default="1:1", metavar="W:H")
     p.add_argument("--shift", metavar="S1,S2", help="shift Delta, e.g. 1/64,1/64; default none")
     p.add_argument("--centred", action="store_true", help="shift so the points are centred")
-    p.add_argument("--height", type=positive_int, default=800, help="picture height in pixels")
+    p.add_argument("--height", type=positive(int), default=800, help="picture height in pixels")
     p.add_argument("-o", "--output", required=True, metavar="FILE.png")
     p.set_defaults(handler=cmd_show)
 

@@ -1,8 +1,7 @@
 """`latpanel sim`: the software panel (firmware core + virtual board) on a pseudo-terminal."""
 from __future__ import annotations
 
-import argparse
-
+from .cli_types import number, probability
 from .errors import RuntimeFailure, UserError
 
 
@@ -19,32 +18,32 @@ def register(groups) -> None:
     sim.add_argument("--board-layout", metavar="FILE",
                      help="the board's layout when it differs from the firmware's (default: the same file)")
     link = sim.add_argument_group("link model")
-    link.add_argument("--baud", type=_number(int), default=0, metavar="B",
+    link.add_argument("--baud", type=number(int), default=0, metavar="B",
                       help="pace the link as an 8N1 UART at B baud, B/10 bytes per second (default 0: unpaced)")
-    link.add_argument("--latency", type=_number(float), default=0.0, metavar="S",
+    link.add_argument("--latency", type=number(float), default=0.0, metavar="S",
                       help="one-way link latency in seconds (default 0)")
-    link.add_argument("--ber", type=_probability, default=0.0, metavar="P",
+    link.add_argument("--ber", type=probability, default=0.0, metavar="P",
                       help="bit-error rate: each data bit flips with probability P (default 0)")
-    link.add_argument("--drop", type=_probability, default=0.0, metavar="P",
+    link.add_argument("--drop", type=probability, default=0.0, metavar="P",
                       help="each byte is lost with probability P (default 0)")
-    link.add_argument("--seed", type=_number(int), default=0, metavar="N", help="seed of the fault injection (default 0)")
-    link.add_argument("--speed", type=_number(float), default=1.0, metavar="X",
+    link.add_argument("--seed", type=number(int), default=0, metavar="N", help="seed of the fault injection (default 0)")
+    link.add_argument("--speed", type=number(float), default=1.0, metavar="X",
                       help="virtual seconds per wall-clock second; 0 runs as fast as possible (default 1)")
-    link.add_argument("--duration", type=_number(float), metavar="S",
+    link.add_argument("--duration", type=number(float), metavar="S",
                       help="stop after S seconds of virtual time (default: run until a signal)")
     out = sim.add_argument_group("outputs (written on exit)")
     out.add_argument("--snapshot", metavar="FILE.png",
                      help="picture of the panel at physical scale, cells filled with the perceived colours")
-    out.add_argument("--snapshot-every", type=_number(int, positive=True), metavar="N",
+    out.add_argument("--snapshot-every", type=number(int, positive=True), metavar="N",
                      help="also a numbered picture every N refreshes (FILE-000N.png next to --snapshot)")
     out.add_argument("--video", metavar="FILE",
                      help="the whole run as a video: .mp4 (mp4v), .avi (MJPG), or animated .png/.webp")
-    out.add_argument("--video-fps", type=_number(float, positive=True), default=30.0, metavar="FPS",
+    out.add_argument("--video-fps", type=number(float, positive=True), default=30.0, metavar="FPS",
                      help="video frames per second of virtual time (default 30)")
     out.add_argument("--record", metavar="FILE.npz",
                      help="every perceived frame: frame_ids (-1 when none), cells (frames x cells x 3 uint8, "
                           "logical order), refresh, t_ns")
-    out.add_argument("--scale", type=_number(float, positive=True), default=2.0, metavar="PX_PER_MM",
+    out.add_argument("--scale", type=number(float, positive=True), default=2.0, metavar="PX_PER_MM",
                      help="picture scale in pixels per mm (default 2)")
     out.add_argument("--outlines", action="store_true", help="draw the cell outlines in pictures")
     out.add_argument("--no-modules", action="store_true", help="do not draw the module borders in pictures")
@@ -60,30 +59,6 @@ def _register_url_handler() -> None:
 
     if "latpanel.sim" not in serial.protocol_handler_packages:
         serial.protocol_handler_packages.append("latpanel.sim")
-
-
-def _number(kind, positive: bool = False):
-    def parse(text: str):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number, not {text!r}") from None
-        if not (value > 0 if positive else value >= 0) or value != value or value == float("inf"):
-            raise argparse.ArgumentTypeError(f"must be {'positive' if positive else 'non-negative'}, not {text!r}")
-        return value
-
-    parse.__name__ = kind.__name__
-    return parse
-
-
-def _probability(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a probability, not {text!r}") from None
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"must be in [0, 1], not {text!r}")
-    return value
 
 
 def _sim(args) -> int:

@@ -1,11 +1,11 @@
 """`latpanel stream`: pictures, videos, cameras, patterns to a panel; `latpanel ports`: find panels."""
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
 
+from .cli_types import byte, positive
 from .errors import RuntimeFailure, UserError
 
 DEFAULT_BAUD = 2_000_000
@@ -27,19 +27,19 @@ def register(groups) -> None:
                          "or hid:path=PATH (USB HID), usb:VID:PID[:SERIAL] (USB bulk), or auto (the one panel with "
                          "the layout's id)")
     st.add_argument("--layout", required=True, metavar="FILE", help="the panel's layout file")
-    st.add_argument("--fps", type=_positive(float), metavar="F",
+    st.add_argument("--fps", type=positive(float), metavar="F",
                     help=f"frames per second (default: the video's or camera's own rate, else {DEFAULT_FPS:g})")
-    st.add_argument("--frames", type=_positive(int), metavar="N", help="stop after N source frames")
-    st.add_argument("--duration", type=_positive(float), metavar="S", help="stop after S seconds")
+    st.add_argument("--frames", type=positive(int), metavar="N", help="stop after N source frames")
+    st.add_argument("--duration", type=positive(float), metavar="S", help="stop after S seconds")
     st.add_argument("--fit", choices=("contain", "cover", "stretch"), default="contain",
                     help="how the picture fits the panel (default contain)")
-    st.add_argument("--brightness", type=_byte, metavar="B",
+    st.add_argument("--brightness", type=byte, metavar="B",
                     help="panel brightness 0..255 (the output-enable duty; cell values are not scaled)")
     st.add_argument("--loop", action="store_true", help="start a video or image sequence again at its end")
     st.add_argument("--size", metavar="WxH", help="frame size of raw RGB on stdin (SOURCE -)")
-    st.add_argument("--baud", type=_positive(int), default=DEFAULT_BAUD, metavar="BAUD",
+    st.add_argument("--baud", type=positive(int), default=DEFAULT_BAUD, metavar="BAUD",
                     help=f"UART baud rate (default {DEFAULT_BAUD}); also the link rate for link_utilization")
-    st.add_argument("--timeout", type=_positive(float), default=2.0, metavar="S",
+    st.add_argument("--timeout", type=positive(float), default=2.0, metavar="S",
                     help="seconds to wait for the panel's INFO (default 2)")
     st.add_argument("--preview", metavar="FILE.png", help="write the last frame sent as a picture of the panel")
     st.add_argument("--dump", metavar="FILE.npy",
@@ -55,35 +55,11 @@ def register(groups) -> None:
                     "VID/PID/serial; each one that answers HELLO within --timeout also shows its board and "
                     "layout id (vendor-defined HID devices only are probed).")
     ports.add_argument("--json", action="store_true", help="print a JSON list")
-    ports.add_argument("--timeout", type=_positive(float), default=0.5, metavar="S",
+    ports.add_argument("--timeout", type=positive(float), default=0.5, metavar="S",
                        help="seconds each port has to answer HELLO (default 0.5)")
     ports.add_argument("--also", action="append", default=[], metavar="PORT",
                        help="probe this port or URL too (repeatable)")
     ports.set_defaults(handler=_ports)
-
-
-def _positive(kind):
-    def parse(text: str):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a positive number, not {text!r}") from None
-        if not value > 0 or value == float("inf"):
-            raise argparse.ArgumentTypeError(f"must be positive, not {text!r}")
-        return value
-
-    parse.__name__ = f"positive {kind.__name__}"
-    return parse
-
-
-def _byte(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected 0..255, not {text!r}") from None
-    if not 0 <= v <= 255:
-        raise argparse.ArgumentTypeError(f"expected 0..255, not {text!r}")
-    return v
 
 
 def _link_bytes_per_s(port: str, baud: int) -> float | None:
