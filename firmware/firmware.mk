@@ -5,6 +5,10 @@
 #     debugger flash), latpanel.bin (the application alone, for 0x08004000), boot-stub.bin (for
 #     0x08000000), latpanel.map; prints flash and RAM use.
 #   BOARD=host: the executable latpanel (the simulator's device).
+#   Every board: latpanel.lpfw, the update image (protocol/FIRMWARE_IMAGE.md) of latpanel.bin
+#     (stm32f4, load address 0x08004000) or of the host executable (load address 0), packed by
+#     `python -m latpanel.flash.pack` with the layout id from `latpanel layout check --json` and the
+#     version from LP_FIRMWARE_VERSION in firmware/src/lp_core.h; prints its size and CRC.
 # Included by the top-level Makefile, which defines PY, LATPANEL, BUILD and setup.
 BOARD ?= stm32f4
 LAYOUT ?= hw_layouts/hex256.json
@@ -28,13 +32,18 @@ FW_LDSCRIPT := firmware/ports/stm32f4/stm32f4.ld
 FW_LDFLAGS := $(FW_CFLAGS) -nostartfiles --specs=nano.specs -Wl,--gc-sections -T$(FW_LDSCRIPT) \
               -Wl,-Map=$(FW_OUT)/latpanel.map
 FW_IMAGE := $(FW_OUT)/latpanel.elf
+FW_PAYLOAD := $(FW_OUT)/latpanel.bin
+FW_LOAD_ADDRESS := 0x08004000
 else
 FW_CC := cc
 FW_CFLAGS := -O2 -g $(FW_WARN)
 FW_LDFLAGS := $(FW_CFLAGS)
 FW_LDSCRIPT :=
 FW_IMAGE := $(FW_OUT)/latpanel
+FW_PAYLOAD := $(FW_IMAGE)
+FW_LOAD_ADDRESS := 0
 endif
+FW_LPFW := $(FW_OUT)/latpanel.lpfw
 
 .PHONY: firmware
 
@@ -66,9 +75,19 @@ $(FW_OUT)/obj/%.o: %.c $(FW_HEADER) firmware/firmware.mk
 
 -include $(FW_OBJ:.o=.d)
 
-.PHONY: fw-image
+.PHONY: fw-image fw-lpfw
+
+# The update image, repacked on every build (it takes well under a second): its inputs are the
+# payload, the layout id and lp_core.h, and re-reading them is simpler than listing them as
+# prerequisites correctly.
+fw-lpfw: $(FW_IMAGE)
+	@lid=$$($(LATPANEL) layout check "$(LAYOUT)" --json | $(PY) -c 'import json, sys; print(json.load(sys.stdin)["layout_id"])') \
+	  && test -n "$$lid" || { echo "make firmware: no layout id for $(LAYOUT)" >&2; exit 1; }; \
+	$(PY) -m latpanel.flash.pack --board $(BOARD) --layout-id $$lid --version-from firmware/src/lp_core.h \
+	  --load-address $(FW_LOAD_ADDRESS) $(FW_PAYLOAD) -o $(FW_LPFW)
+
 ifeq ($(BOARD),stm32f4)
-fw-image: $(FW_IMAGE)
+fw-image: $(FW_IMAGE) fw-lpfw
 	@arm-none-eabi-size $(FW_IMAGE)
 	@arm-none-eabi-size -A $(FW_IMAGE) | awk ' \
 	  $$1 == ".boot_stub" { stub = $$2 } \
@@ -78,7 +97,7 @@ fw-image: $(FW_IMAGE)
 	  $$1 == ".stack" { stack = $$2; ram += $$2 } \
 	  END { printf "flash %d B of 1024 KB, RAM %d B of 128 KB (application %d B of its 48 KB at 0x08004000, boot stub %d B; RAM includes %d B stack)\n", \
 	        stub + app, ram, app, stub, stack }'
-	@echo "firmware: $(FW_OUT)/latpanel.elf, latpanel.bin (at 0x08004000), boot-stub.bin (at 0x08000000)"
+	@echo "firmware: $(FW_OUT)/latpanel.elf, latpanel.bin (at 0x08004000), boot-stub.bin (at 0x08000000), latpanel.lpfw"
 
 $(FW_IMAGE): $(FW_OBJ) $(FW_LDSCRIPT)
 	@echo "  LD   $@"
@@ -86,8 +105,8 @@ $(FW_IMAGE): $(FW_OBJ) $(FW_LDSCRIPT)
 	@arm-none-eabi-objcopy -O binary -j .text -j .ARM.exidx -j .data $@ $(FW_OUT)/latpanel.bin
 	@arm-none-eabi-objcopy -O binary -j .boot_stub $@ $(FW_OUT)/boot-stub.bin
 else
-fw-image: $(FW_IMAGE)
-	@echo "firmware: $(FW_IMAGE)"
+fw-image: $(FW_IMAGE) fw-lpfw
+	@echo "firmware: $(FW_IMAGE), $(FW_LPFW)"
 
 $(FW_IMAGE): $(FW_OBJ)
 	@echo "  LD   $@"
