@@ -1,12 +1,16 @@
 # firmware images: `make firmware BOARD=host|stm32f4 LAYOUT=hw_layouts/NAME.json` builds into
 # build/firmware/BOARD-NAME/: lp_layout.h (generated from the layout by `latpanel layout export
-# --format c`), then the protocol codec, the portable core and the board's port.
-#   BOARD=stm32f4 (default): latpanel.elf (boot stub + application, what QEMU's -kernel and a
-#     debugger flash), latpanel.bin (the application alone, for 0x08004000), boot-stub.bin (for
-#     0x08000000), latpanel.map; prints flash and RAM use.
-#   BOARD=host: the executable latpanel (the simulator's device).
+# --format c`), then the protocol codec, the portable core, the boot core (firmware/src/boot) and
+# the board's port.
+#   BOARD=stm32f4 (default): two programs (firmware/ports/stm32f4/README.md).
+#     bootloader.elf / .bin / .map: sector 0 at 0x08000000 (the link fails over 16 KB);
+#     latpanel.elf / .bin / .map: the application at 0x08008000 (the link fails over 48 KB);
+#     latpanel-full.bin: what a blank chip gets at 0x08000000 (st-flash, openocd, QEMU's -kernel):
+#     bootloader.bin padded with 0xFF to 16 KB, the record sector (the 36-byte header of
+#     latpanel.lpfw, 0xFF to 16 KB), then latpanel.bin. Prints flash and RAM use of both.
+#   BOARD=host: the executable latpanel (the simulator's device; its boot ROM runs firmware/src/boot).
 #   Every board: latpanel.lpfw, the update image (protocol/FIRMWARE_IMAGE.md) of latpanel.bin
-#     (stm32f4, load address 0x08004000) or of the host executable (load address 0), packed by
+#     (stm32f4, load address 0x08008000) or of the host executable (load address 0), packed by
 #     `python -m latpanel.flash.pack` with the layout id from `latpanel layout check --json` and the
 #     version from LP_FIRMWARE_VERSION in firmware/src/lp_core.h; prints its size and CRC.
 # Included by the top-level Makefile, which defines PY, LATPANEL, BUILD and setup.
@@ -17,11 +21,17 @@ FW_BOARDS := host stm32f4
 FW_NAME := $(basename $(notdir $(LAYOUT)))
 FW_OUT := $(BUILD)/firmware/$(BOARD)-$(FW_NAME)
 FW_HEADER := $(FW_OUT)/lp_layout.h
-FW_COMMON_SRC := $(sort $(wildcard firmware/src/protocol/*.c firmware/src/core/*.c))
+FW_CODEC_SRC := $(sort $(wildcard firmware/src/protocol/*.c))
+FW_BOOT_CORE_SRC := $(sort $(wildcard firmware/src/boot/*.c))
+FW_COMMON_SRC := $(FW_CODEC_SRC) $(sort $(wildcard firmware/src/core/*.c)) $(FW_BOOT_CORE_SRC)
 FW_PORT_SRC := $(sort $(wildcard firmware/ports/$(BOARD)/*.c))
-FW_SRC := $(FW_COMMON_SRC) $(FW_PORT_SRC)
+# The STM32F4 bootloader links only the port files it needs; the application all but its main.
+FW_BOOT_PORT_SRC := $(addprefix firmware/ports/stm32f4/,boot_main.c clock.c link.c timebase.c flash.c system.c runtime.c)
+FW_SRC := $(FW_COMMON_SRC) $(filter-out firmware/ports/stm32f4/boot_main.c,$(FW_PORT_SRC))
 FW_OBJ := $(patsubst %.c,$(FW_OUT)/obj/%.o,$(FW_SRC))
-FW_INC := -I$(FW_OUT) -Ifirmware/src -Ifirmware/src/protocol -Ifirmware/src/core -Ifirmware/ports/$(BOARD)
+FW_BOOT_OBJ := $(patsubst %.c,$(FW_OUT)/obj/%.o,$(FW_CODEC_SRC) $(FW_BOOT_CORE_SRC) $(FW_BOOT_PORT_SRC))
+FW_INC := -I$(FW_OUT) -Ifirmware/src -Ifirmware/src/protocol -Ifirmware/src/core -Ifirmware/src/boot \
+          -Ifirmware/ports/$(BOARD)
 FW_WARN := -std=c11 -Wall -Wextra -Werror
 
 ifeq ($(BOARD),stm32f4)
@@ -29,11 +39,16 @@ FW_CC := arm-none-eabi-gcc
 FW_CFLAGS := -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -Os -ffunction-sections \
              -fdata-sections $(FW_WARN) $(STM32_CFLAGS)
 FW_LDSCRIPT := firmware/ports/stm32f4/stm32f4.ld
-FW_LDFLAGS := $(FW_CFLAGS) -nostartfiles --specs=nano.specs -Wl,--gc-sections -T$(FW_LDSCRIPT) \
-              -Wl,-Map=$(FW_OUT)/latpanel.map
+FW_BOOT_LDSCRIPT := firmware/ports/stm32f4/boot.ld
+FW_LDSCRIPTS := $(FW_LDSCRIPT) $(FW_BOOT_LDSCRIPT) firmware/ports/stm32f4/stm32f4_memory.ld
+FW_LD_COMMON := $(FW_CFLAGS) -nostartfiles --specs=nano.specs -Wl,--gc-sections -Lfirmware/ports/stm32f4
+FW_LDFLAGS := $(FW_LD_COMMON) -T$(FW_LDSCRIPT) -Wl,-Map=$(FW_OUT)/latpanel.map
+FW_BOOT_LDFLAGS := $(FW_LD_COMMON) -T$(FW_BOOT_LDSCRIPT) -Wl,-Map=$(FW_OUT)/bootloader.map
 FW_IMAGE := $(FW_OUT)/latpanel.elf
 FW_PAYLOAD := $(FW_OUT)/latpanel.bin
-FW_LOAD_ADDRESS := 0x08004000
+FW_BOOT_IMAGE := $(FW_OUT)/bootloader.elf
+FW_FULL := $(FW_OUT)/latpanel-full.bin
+FW_LOAD_ADDRESS := 0x08008000
 else
 FW_CC := cc
 FW_CFLAGS := -O2 -g $(FW_WARN)
@@ -73,7 +88,7 @@ $(FW_OUT)/obj/%.o: %.c $(FW_HEADER) firmware/firmware.mk
 	@echo "  CC   $<"
 	@$(FW_CC) $(FW_CFLAGS) $(FW_INC) -MMD -MP -c $< -o $@
 
--include $(FW_OBJ:.o=.d)
+-include $(sort $(FW_OBJ:.o=.d) $(FW_BOOT_OBJ:.o=.d))
 
 .PHONY: fw-image fw-lpfw
 
@@ -87,23 +102,36 @@ fw-lpfw: $(FW_IMAGE)
 	  --load-address $(FW_LOAD_ADDRESS) $(FW_PAYLOAD) -o $(FW_LPFW)
 
 ifeq ($(BOARD),stm32f4)
-fw-image: $(FW_IMAGE) fw-lpfw
-	@arm-none-eabi-size $(FW_IMAGE)
-	@arm-none-eabi-size -A $(FW_IMAGE) | awk ' \
-	  $$1 == ".boot_stub" { stub = $$2 } \
-	  $$1 == ".text" || $$1 == ".ARM.exidx" { app += $$2 } \
-	  $$1 == ".data" { app += $$2; ram += $$2 } \
-	  $$1 == ".bss" { ram += $$2 } \
+# Sizes from the section table: flash = what the .bin holds, RAM = .data + .bss + .noinit + the
+# stack reserve (the goal counts all of it).
+FW_SIZES = arm-none-eabi-size -A $(1) | awk -v what='$(2)' ' \
+	  $$1 == ".text" || $$1 == ".ARM.exidx" { flash += $$2 } \
+	  $$1 == ".data" { flash += $$2; ram += $$2 } \
+	  $$1 == ".bss" || $$1 == ".noinit" { ram += $$2 } \
 	  $$1 == ".stack" { stack = $$2; ram += $$2 } \
-	  END { printf "flash %d B of 1024 KB, RAM %d B of 128 KB (application %d B of its 48 KB at 0x08004000, boot stub %d B; RAM includes %d B stack)\n", \
-	        stub + app, ram, app, stub, stack }'
-	@echo "firmware: $(FW_OUT)/latpanel.elf, latpanel.bin (at 0x08004000), boot-stub.bin (at 0x08000000), latpanel.lpfw"
+	  END { printf "%s, RAM %d B of 128 KB (includes %d B stack)\n", sprintf(what, flash), ram, stack }'
 
-$(FW_IMAGE): $(FW_OBJ) $(FW_LDSCRIPT)
+# 0xFF, the erased value, as padding: the full image writes sectors 0 and 1 as they would be
+# after the bootloader itself wrote them.
+fw-image: $(FW_IMAGE) $(FW_BOOT_IMAGE) fw-lpfw
+	@arm-none-eabi-size $(FW_BOOT_IMAGE) $(FW_IMAGE)
+	@$(call FW_SIZES,$(FW_IMAGE),application: flash %d B of its 48 KB at 0x08008000)
+	@$(call FW_SIZES,$(FW_BOOT_IMAGE),bootloader: flash %d B of its 16 KB at 0x08000000)
+	@pad() { head -c "$$1" /dev/zero | tr '\000' '\377'; }; \
+	  boot=$$(stat -c %s $(FW_OUT)/bootloader.bin); \
+	  { cat $(FW_OUT)/bootloader.bin; pad $$((16384 - boot)); head -c 36 $(FW_LPFW); pad $$((16384 - 36)); \
+	    cat $(FW_PAYLOAD); } > $(FW_FULL).tmp && mv $(FW_FULL).tmp $(FW_FULL)
+	@echo "firmware: $(FW_OUT)/latpanel.elf, latpanel.bin (at 0x08008000), latpanel.lpfw, bootloader.elf, bootloader.bin (at 0x08000000), latpanel-full.bin (at 0x08000000, $$(stat -c %s $(FW_FULL)) B)"
+
+$(FW_IMAGE): $(FW_OBJ) $(FW_LDSCRIPTS)
 	@echo "  LD   $@"
 	@$(FW_CC) $(FW_LDFLAGS) $(FW_OBJ) -o $@
 	@arm-none-eabi-objcopy -O binary -j .text -j .ARM.exidx -j .data $@ $(FW_OUT)/latpanel.bin
-	@arm-none-eabi-objcopy -O binary -j .boot_stub $@ $(FW_OUT)/boot-stub.bin
+
+$(FW_BOOT_IMAGE): $(FW_BOOT_OBJ) $(FW_LDSCRIPTS)
+	@echo "  LD   $@"
+	@$(FW_CC) $(FW_BOOT_LDFLAGS) $(FW_BOOT_OBJ) -o $@
+	@arm-none-eabi-objcopy -O binary -j .text -j .ARM.exidx -j .data $@ $(FW_OUT)/bootloader.bin
 else
 fw-image: $(FW_IMAGE) fw-lpfw
 	@echo "firmware: $(FW_IMAGE), $(FW_LPFW)"

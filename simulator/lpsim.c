@@ -16,6 +16,9 @@
 
 /* An engine with nothing to show idles this long before the next scan step (as main.c). */
 #define IDLE_NS 1000u
+/* The bootloader's main loop runs this often in virtual time: it has no scan, and nothing it does
+ * depends on finer steps (a byte at 2 Mbaud takes 5 us). */
+#define BOOT_POLL_NS 10000u
 /* Device -> host bytes are moved out of the port's bounded pipe into an unbounded queue once the
  * pipe is this full, so a host that reads rarely never makes the firmware's writes short. */
 #define DRAIN_AT (LP_HOST_PIPE_SIZE / 2u)
@@ -36,8 +39,8 @@ uint32_t lpsim_fw_cells(void) { return LP_CELLS_TOTAL; }
 uint32_t lpsim_fw_rows(void) { return LP_DISPLAY_ROWS; }
 uint32_t lpsim_fw_row_bits(void) { return LP_DISPLAY_ROW_BITS; }
 
-static volatile bool reset_requested;
-
+/* Power on: every component from scratch, the link's queues emptied (what was in flight is lost
+ * with the power), then the boot ROM's reset vector. */
 static void power_on(void)
 {
     lp_host_drive_reset(s.ns_per_bit);
@@ -49,23 +52,50 @@ static void power_on(void)
     lp_host_clock_virtual(0);
     s.current_frame_id = s.last_frame_id = -1;
     s.rx_len = s.rx_head = 0;
-    reset_requested = false;
-    lp_core_init();
+    lp_host_boot_power_on();
 }
 
-/* lp_port_reset comes from inside lp_core_poll: re-initialise once the poll returned (main.c). */
-static void on_firmware_reset(void) { reset_requested = true; }
+/* A firmware reset (RESET, ENTER_BOOTLOADER, BOOT) after the boot ROM restarted the program: the
+ * MCU's timers stop, output enable is released, so the panel goes dark and no refresh is in
+ * progress. The link keeps what is on the wire (the ACK that asked for the reset), the board its
+ * counts, the clock its time. */
+static void firmware_reset(void)
+{
+    lp_host_drive_cut();
+    const uint64_t refreshes = s.vb.refreshes, incomplete = s.vb.incomplete;
+    const uint32_t violations = s.vb.violations;
+    vb_reset(&s.vb); /* registers cleared, the picture dark, no refresh in progress */
+    s.vb.refreshes = refreshes;
+    s.vb.incomplete = incomplete;
+    s.vb.violations = violations;
+    s.current_frame_id = s.last_frame_id = -1;
+}
+
+int lpsim_flash_file(const char *path) { return lp_host_flash_file(path); }
+uint32_t lpsim_flash_size(void) { return LP_HOST_FLASH_SIZE; }
+
+int lpsim_in_bootloader(void) { return s.on && lp_host_boot_in_bootloader() ? 1 : 0; }
+
+/* Everything but the flash file, which lpsim_create keeps (it is attached before). */
+static void teardown(void)
+{
+    if (s.on) {
+        lp_host_drive_set_sink(NULL);
+    }
+    vb_free(&s.vb);
+    free(s.rx);
+    memset(&s, 0, sizeof s);
+}
 
 int lpsim_create(uint32_t ns_per_bit, uint32_t rows, uint32_t row_bits, uint32_t cells, uint32_t channels,
                  uint32_t address_count, const int32_t *row_of_address, const int32_t *target)
 {
-    lpsim_destroy();
+    teardown();
     if (ns_per_bit == 0 || vb_init(&s.vb, rows, row_bits, cells, channels, address_count, row_of_address, target) != 0) {
         return -1;
     }
     s.ns_per_bit = ns_per_bit;
     s.on = true;
-    lp_host_on_reset(on_firmware_reset);
     power_on();
     return 0;
 }
@@ -79,12 +109,8 @@ void lpsim_reset(void)
 
 void lpsim_destroy(void)
 {
-    if (s.on) {
-        lp_host_drive_set_sink(NULL);
-    }
-    vb_free(&s.vb);
-    free(s.rx);
-    memset(&s, 0, sizeof s);
+    teardown();
+    (void)lp_host_flash_file(NULL); /* closes the file: what was written is in it already */
 }
 
 size_t lpsim_write(const uint8_t *bytes, size_t len) { return s.on ? lp_host_pipe_send(bytes, len) : 0; }
@@ -131,10 +157,8 @@ size_t lpsim_read(uint8_t *buf, size_t max)
 static void poll_core(void)
 {
     lp_host_clock_set_us((uint32_t)(lp_host_drive_now_ns() / 1000u));
-    lp_core_poll();
-    if (reset_requested) {
-        reset_requested = false;
-        lp_core_init();
+    if (lp_host_boot_poll()) {
+        firmware_reset();
     }
     if (lp_host_pipe_pending() >= DRAIN_AT) {
         drain();
@@ -165,6 +189,12 @@ int lpsim_advance_to(uint64_t target, int stop_on_refresh)
         return 0;
     }
     while (lp_host_drive_now_ns() < target) {
+        if (lp_host_boot_in_bootloader()) { /* no scan: only time passes and the loop runs */
+            const uint64_t left = target - lp_host_drive_now_ns();
+            lp_host_drive_advance(left < BOOT_POLL_NS ? left : BOOT_POLL_NS);
+            poll_core();
+            continue;
+        }
         if (lp_port_oe_busy()) {
             if (s.vb.slot_end > target) {
                 lp_host_drive_advance(target - lp_host_drive_now_ns());
@@ -210,7 +240,10 @@ void lpsim_stats(lpsim_stats_t *out)
     lp_host_drive_counts c;
     lp_host_drive_get_counts(&c);
     lp_msg_stats st;
-    lp_device_stats(&st);
+    memset(&st, 0, sizeof st); /* the bootloader keeps no STATS (it refuses GET_STATS) */
+    if (!lp_host_boot_in_bootloader()) {
+        lp_device_stats(&st);
+    }
     out->now_ns = lp_host_drive_now_ns();
     out->refreshes = s.vb.refreshes;
     out->incomplete_refreshes = s.vb.incomplete;

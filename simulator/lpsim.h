@@ -22,13 +22,31 @@ uint32_t lpsim_fw_cells(void);
 uint32_t lpsim_fw_rows(void);
 uint32_t lpsim_fw_row_bits(void);
 
+/* The flash file (lp_host_flash_file): attach before lpsim_create / lpsim_reset, which power on
+ * through the boot ROM. With a file the board has a bootloader, whose logic (erase, write,
+ * verify, which image to boot, the INFO it reports) runs on the file; the program it starts is
+ * this library's built-in application. Created erased when missing (a board with a bootloader
+ * and no application). NULL detaches (no bootloader, the flash in RAM, erased). Returns 0, or -1
+ * when the file cannot be used (cannot be opened or created, or larger than a flash file). */
+int lpsim_flash_file(const char *path);
+/* Bytes in a flash file (LP_HOST_FLASH_SIZE). */
+uint32_t lpsim_flash_size(void);
+/* 1 while the bootloader runs (then the panel is dark: there is no scan), else 0. */
+int lpsim_in_bootloader(void);
+
 /* Gives the board description (see vb_init) and powers everything on: drive clock at 0 with
- * ns_per_bit per shifted bit, virtual clock 0, empty pipes, lp_core_init. Returns 0, or -1 when
- * the description is unusable (the simulator is then off: every other call is a no-op). */
+ * ns_per_bit per shifted bit, virtual clock 0, empty pipes, then the boot ROM (lp_host.h:
+ * lp_host_boot_power_on), which starts the application or the bootloader. A firmware reset later
+ * (RESET, ENTER_BOOTLOADER, BOOT) goes through the boot ROM again: the picture goes dark and the
+ * refresh in progress is dropped, but the pipes keep their bytes (the ACK before the reset is on
+ * the wire) and the clock runs on. Returns 0, or -1 when the description is unusable (the
+ * simulator is then off: every other call is a no-op). */
 int lpsim_create(uint32_t ns_per_bit, uint32_t rows, uint32_t row_bits, uint32_t cells, uint32_t channels,
                  uint32_t address_count, const int32_t *row_of_address, const int32_t *target);
-/* Power cycle with the same board (a reset button). */
+/* Power cycle with the same board (a reset button): pipes emptied, clock at 0, a pending
+ * ENTER_BOOTLOADER request lost, the flash (file) kept. */
 void lpsim_reset(void);
+/* Off; also detaches the flash file. */
 void lpsim_destroy(void);
 
 /* Host -> device bytes; returns how many the link took (its queue holds LP_HOST_PIPE_SIZE). */
@@ -40,7 +58,8 @@ size_t lpsim_unread(void);
 
 /* Runs until the virtual clock reaches target_ns (it may end slightly past: a latch waits for its
  * shift). With stop_on_refresh, returns 1 as soon as a refresh completed (the clock is then at
- * that refresh's end, before target_ns), else 0. */
+ * that refresh's end, before target_ns), else 0. In the bootloader only time passes and its main
+ * loop runs (every 10 us of virtual time); after BOOT the scan starts again. */
 int lpsim_advance_to(uint64_t target_ns, int stop_on_refresh);
 uint64_t lpsim_now_ns(void);
 
@@ -60,7 +79,7 @@ typedef struct {
     uint64_t pulses, lit_ns;      /* drive counts */
     uint32_t drive_violations;    /* lp_host_drive's rule checks */
     uint32_t board_violations;    /* the board's own (virtual_board.h) */
-    /* firmware STATS */
+    /* firmware STATS (all 0 while the bootloader runs) */
     uint32_t frames_received, frames_shown, frames_dropped;
     uint32_t crc_errors, frame_crc_errors, framing_errors, naks_sent;
     uint32_t refresh_hz_x100;     /* what the firmware reports */

@@ -1,18 +1,20 @@
 # The simulator engine: `make sim-lib LAYOUT=hw_layouts/NAME.json` builds build/sim/NAME/liblpsim.so,
-# the real firmware core (protocol codec, core, the host port) built for that layout, with the
-# simulator's engine and virtual board (simulator/*.c), as one shared library that
-# host/latpanel/sim/engine.py loads through ctypes. lp_layout.h is generated from the layout as for
-# `make firmware` (and replaced only when it changed, so an unchanged layout rebuilds nothing).
+# the real firmware core (protocol codec, core, bootloader, the host port with its boot ROM) built
+# for that layout, with the simulator's engine and virtual board (simulator/*.c), as one shared
+# library that host/latpanel/sim/engine.py loads through ctypes. lp_layout.h is generated from the
+# layout as for `make firmware` (and replaced only when it changed, so an unchanged layout
+# rebuilds nothing).
 # Included by the top-level Makefile, which defines PY, LATPANEL, BUILD and setup.
 SIM_LAYOUT := $(if $(LAYOUT),$(LAYOUT),hw_layouts/hex256.json)
 SIM_NAME := $(basename $(notdir $(SIM_LAYOUT)))
 SIM_OUT := $(BUILD)/sim/$(SIM_NAME)
 SIM_HEADER := $(SIM_OUT)/lp_layout.h
 SIM_LIB := $(SIM_OUT)/liblpsim.so
-SIM_SRC := $(sort $(wildcard firmware/src/protocol/*.c firmware/src/core/*.c firmware/ports/host/lp_port_host_*.c \
-                             simulator/*.c))
+SIM_SRC := $(sort $(wildcard firmware/src/protocol/*.c firmware/src/core/*.c firmware/src/boot/*.c \
+                             firmware/ports/host/lp_port_host_*.c firmware/ports/host/lp_host_boot.c simulator/*.c))
 SIM_OBJ := $(patsubst %.c,$(SIM_OUT)/obj/%.o,$(SIM_SRC))
-SIM_INC := -I$(SIM_OUT) -Ifirmware/src -Ifirmware/src/protocol -Ifirmware/src/core -Ifirmware/ports/host -Isimulator
+SIM_INC := -I$(SIM_OUT) -Ifirmware/src -Ifirmware/src/protocol -Ifirmware/src/core -Ifirmware/src/boot \
+           -Ifirmware/ports/host -Isimulator
 SIM_CFLAGS := -fPIC -O2 -std=c11 -Wall -Wextra -Werror
 
 .PHONY: sim-lib sim-so

@@ -12,7 +12,8 @@ TINY = {"lattice_search.py": ["--cells", "256", "--general-cells", "64"],
         "resample.py": ["--cells", "256", "--width", "64", "--height", "36", "--repeat", "1"],
         "firmware.py": ["--iterations", "1", "--layout", "hex256"],
         "simulator.py": ["--sizes", "256", "--frames", "3"],
-        "stream.py": ["--layout", "hex256", "--seconds", "0.3"]}
+        "stream.py": ["--layout", "hex256", "--seconds", "0.3"],
+        "flash.py": ["--layout", "hex256", "--repeat", "1"]}
 
 
 def test_every_benchmark_has_a_smoke_size():

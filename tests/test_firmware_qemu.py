@@ -1,45 +1,73 @@
-"""The STM32F4 firmware, built by `make firmware`, in QEMU's netduinoplus2 (STM32F405): boots,
-answers `latpanel info` over its USART1 (a pty), accepts one frame (ACK) and shows it (STATS).
+"""The STM32F4 firmware, built by `make firmware`, in QEMU's netduinoplus2 (STM32F405).
 
-Also checks the size goals (flash <= 48 KB, RAM <= 64 KB) for hex256 and quad1024. Every wait is
-bounded; QEMU is killed at the end. Skipped only when qemu-system-arm is not installed."""
+QEMU boots latpanel-full.bin (bootloader in sector 0, the record, the application at 0x08008000)
+with `-kernel`, which loads a raw binary at address 0, the flash alias the chip boots from. The
+bootloader checks the record and the image's CRC and starts the application, which answers
+`latpanel info` over its USART1 (a pty) and accepts a frame; a flipped payload byte, an erased
+slot or an ENTER_BOOTLOADER request keep the bootloader in charge instead. QEMU 7.2 has no flash
+interface, so erase and program must come back as NAK FLASH_ERROR (not hang, not crash).
+
+Also checks the size goals (application flash <= 48 KB, RAM <= 64 KB, bootloader <= 16 KB) for
+hex256 and quad1024 and the layout of latpanel-full.bin. Every wait is bounded; QEMU is killed at
+the end. The QEMU tests are skipped only when qemu-system-arm is not installed."""
 import json
 import os
 import queue
 import re
 import shutil
+import struct
 import subprocess
 import sys
 import threading
 import time
+import zlib
 from pathlib import Path
 
 import numpy as np
 import pytest
 import serial
 
-from latpanel.protocol import StreamDecoder, decode_packet, wire
+from latpanel.flash import HEADER_SIZE, read_image, write_image
+from latpanel.protocol import StreamDecoder, decode_packet, encode_packet, wire
 from latpanel.protocol.constants import PixelFormat
 from latpanel.protocol.frames import frame_packets
-from latpanel.protocol.messages import Ack, Nak
+from latpanel.protocol.messages import Ack, Info, Nak
 
 ROOT = Path(__file__).resolve().parents[1]
 QEMU = shutil.which("qemu-system-arm")
-SUMMARY = re.compile(r"flash (\d+) B of 1024 KB, RAM (\d+) B of 128 KB")
-FLASH_GOAL, RAM_GOAL = 48 * 1024, 64 * 1024
+APP_SIZES = re.compile(r"application: flash (\d+) B of its 48 KB at 0x08008000, RAM (\d+) B of 128 KB")
+BOOT_SIZES = re.compile(r"bootloader: flash (\d+) B of its 16 KB at 0x08000000, RAM (\d+) B of 128 KB")
+FLASH_GOAL, RAM_GOAL, BOOT_GOAL = 48 * 1024, 64 * 1024, 16 * 1024
+SECTOR = 16 * 1024  # sectors 0 (bootloader), 1 (record) and 2 (the slot's first) are 16 KB each
+
+# The numbers come from the test vectors (the spec as code), not from either codec.
+CONSTANTS = json.loads((ROOT / "protocol" / "vectors" / "constants.json").read_text())
+T = CONSTANTS["types"]
+E = CONSTANTS["errors"]
+KEY = CONSTANTS["update"]["enter_bootloader_key"]
+BOOTLOADER_PRESENT = CONSTANTS["update"]["info_flags"]["BOOTLOADER_PRESENT"]
+IN_BOOTLOADER = CONSTANTS["update"]["info_flags"]["IN_BOOTLOADER"]
 
 
-def make_firmware(layout: str) -> tuple[Path, int, int]:
-    """Builds BOARD=stm32f4 for hw_layouts/<layout>.json: (elf, flash bytes, RAM bytes)."""
+def boot_version() -> int:
+    text = (ROOT / "firmware" / "src" / "boot" / "lp_boot.h").read_text()
+    m = re.search(r"#define LP_BOOT_VERSION \(\((\d+)u << 16\) \| \((\d+)u << 8\) \| (\d+)u\)", text)
+    assert m, "LP_BOOT_VERSION not found in lp_boot.h"
+    major, minor, patch = (int(g) for g in m.groups())
+    return (major << 16) | (minor << 8) | patch
+
+
+def make_firmware(layout: str) -> tuple[Path, str]:
+    """Builds BOARD=stm32f4 for hw_layouts/<layout>.json: (output directory, make's stdout)."""
     env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
     r = subprocess.run(["make", "--no-print-directory", "firmware", "BOARD=stm32f4", f"LAYOUT=hw_layouts/{layout}.json"],
                        cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, f"make firmware failed:\n{r.stdout}\n{r.stderr}"
-    m = SUMMARY.search(r.stdout)
-    assert m, f"no flash/RAM summary in:\n{r.stdout}"
-    elf = ROOT / "build" / "firmware" / f"stm32f4-{layout}" / "latpanel.elf"
-    assert elf.is_file()
-    return elf, int(m.group(1)), int(m.group(2))
+    out = ROOT / "build" / "firmware" / f"stm32f4-{layout}"
+    for name in ("latpanel.elf", "latpanel.bin", "latpanel.lpfw", "bootloader.elf", "bootloader.bin",
+                 "latpanel-full.bin"):
+        assert (out / name).is_file(), f"make firmware wrote no {name}"
+    return out, r.stdout
 
 
 def latpanel(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
@@ -47,19 +75,51 @@ def latpanel(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
                           timeout=timeout)
 
 
+def pad(data: bytes, size: int) -> bytes:
+    assert len(data) <= size
+    return data + b"\xff" * (size - len(data))
+
+
+@pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None, reason="arm-none-eabi-gcc not installed")
 @pytest.mark.parametrize("layout", ["hex256", "quad1024"])
 def test_firmware_size_goals(layout):
-    _, flash, ram = make_firmware(layout)
-    assert flash <= FLASH_GOAL, f"{layout}: flash {flash} B over the {FLASH_GOAL} B goal"
+    _, stdout = make_firmware(layout)
+    app, boot = APP_SIZES.search(stdout), BOOT_SIZES.search(stdout)
+    assert app and boot, f"no size summary in:\n{stdout}"
+    flash, ram = int(app.group(1)), int(app.group(2))
+    assert flash <= FLASH_GOAL, f"{layout}: application flash {flash} B over the {FLASH_GOAL} B goal"
     assert ram <= RAM_GOAL, f"{layout}: RAM {ram} B over the {RAM_GOAL} B goal"
+    assert int(boot.group(1)) <= BOOT_GOAL and int(boot.group(2)) <= RAM_GOAL, boot.group(0)
+
+
+@pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None, reason="arm-none-eabi-gcc not installed")
+def test_full_image_is_bootloader_record_and_application():
+    out, _ = make_firmware("hex256")
+    boot = (out / "bootloader.bin").read_bytes()
+    app = (out / "latpanel.bin").read_bytes()
+    lpfw = (out / "latpanel.lpfw").read_bytes()
+    full = (out / "latpanel-full.bin").read_bytes()
+    assert 0 < len(boot) <= SECTOR
+    image = read_image(lpfw)
+    assert image.load_address == 0x08008000 and image.payload == app
+    assert full == pad(boot, SECTOR) + pad(lpfw[:HEADER_SIZE], SECTOR) + app
+    # The chip boots from the bootloader's table (SP in RAM, reset vector in sector 0, Thumb) and
+    # the bootloader jumps through the application's (reset vector in the slot).
+    sp, pc = struct.unpack_from("<II", full, 0)
+    assert 0x20000000 < sp <= 0x20020000 and pc & 1 and 0x08000000 <= pc - 1 < 0x08004000
+    sp, pc = struct.unpack_from("<II", full, 2 * SECTOR)
+    assert 0x20000000 < sp <= 0x20020000 and pc & 1 and 0x08008000 <= pc - 1 < 0x08008000 + len(app)
+    # The signature the application looks for (magic "LPBL", version, ~magic) at 0x08000200.
+    magic, version, check = struct.unpack_from("<III", full, 0x200)
+    assert (magic, version, check) == (0x4C42504C, boot_version(), 0x4C42504C ^ 0xFFFFFFFF)
 
 
 class Qemu:
-    """qemu-system-arm with the firmware and USART1 on a pty; output collected by a thread."""
+    """qemu-system-arm with a flash image and USART1 on a pty; output collected by a thread."""
 
-    def __init__(self, elf: Path) -> None:
+    def __init__(self, image: Path) -> None:
         self.proc = subprocess.Popen(
-            [QEMU, "-M", "netduinoplus2", "-nographic", "-monitor", "none", "-serial", "pty", "-kernel", str(elf)],
+            [QEMU, "-M", "netduinoplus2", "-nographic", "-monitor", "none", "-serial", "pty", "-kernel", str(image)],
             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         self.lines: queue.Queue[str] = queue.Queue()
         self.output: list[str] = []
@@ -94,16 +154,90 @@ class Qemu:
                 self.proc.wait(timeout=5)
 
 
-@pytest.fixture
-def qemu_hex256():
+def need_qemu():
     if QEMU is None:
         pytest.skip("qemu-system-arm is not installed (Debian package qemu-system-arm; `make setup` installs it)")
-    elf, _, _ = make_firmware("hex256")
-    q = Qemu(elf)
-    try:
-        yield q
-    finally:
+
+
+@pytest.fixture
+def hex256():
+    """The built hex256 firmware: (output directory, the full flash image's bytes)."""
+    need_qemu()
+    out, _ = make_firmware("hex256")
+    return out, (out / "latpanel-full.bin").read_bytes()
+
+
+@pytest.fixture
+def boot_qemu(tmp_path):
+    """boot_qemu(flash bytes) -> the pty of a QEMU running them; every QEMU is stopped at the end."""
+    started = []
+
+    def boot(flash: bytes, name: str = "flash.bin") -> str:
+        path = tmp_path / name
+        path.write_bytes(flash)
+        q = Qemu(path)
+        started.append(q)
+        return q.pty()
+
+    yield boot
+    for q in started:
         q.stop()
+
+
+class Link:
+    """Raw packets to the panel over the pty: request payloads built with struct as SPEC.md
+    section 8 lays them out, replies decoded by the codec and matched by the seq they name."""
+
+    def __init__(self, port: str) -> None:
+        self.port = serial.serial_for_url(port, timeout=0.05, write_timeout=10)
+        self.decoder = StreamDecoder(2048)
+        self.seq = 1000
+        self.port.write(b"\x00")
+
+    def close(self) -> None:
+        self.port.close()
+
+    def _replies(self, deadline: float):
+        while time.monotonic() < deadline:
+            for event in self.decoder.feed(self.port.read(4096)):
+                if hasattr(event, "type") and event.type >= 0x80:
+                    try:
+                        yield decode_packet(event)
+                    except Exception:  # a reply type this codec does not know yet: not ours
+                        continue
+
+    def hello(self, timeout: float = 15) -> Info:
+        """HELLO until INFO, resent every 0.5 s: bytes that arrive while the panel resets are lost."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.seq += 1
+            self.port.write(encode_packet(T["HELLO"], self.seq, struct.pack("<B", 1)))
+            for msg in self._replies(min(deadline, time.monotonic() + 0.5)):
+                if isinstance(msg, Info):
+                    return msg
+        raise AssertionError(f"no INFO within {timeout} s")
+
+    def request(self, type_name: str, payload: bytes = b"", timeout: float = 10) -> Ack | Nak:
+        """One update message; its ACK or NAK (the reply whose acked_seq is this packet's)."""
+        self.seq += 1
+        self.port.write(encode_packet(T[type_name], self.seq, payload))
+        for msg in self._replies(time.monotonic() + timeout):
+            if isinstance(msg, (Ack, Nak)) and msg.acked_seq == self.seq:
+                assert msg.acked_type == T[type_name], msg
+                return msg
+        raise AssertionError(f"no reply to {type_name} within {timeout} s")
+
+    def expect_nak(self, type_name: str, payload: bytes, error: str) -> None:
+        reply = self.request(type_name, payload)
+        assert isinstance(reply, Nak) and reply.error == E[error], f"{type_name}: {reply}, expected NAK {error}"
+
+    def expect_ack(self, type_name: str, payload: bytes = b"") -> None:
+        reply = self.request(type_name, payload)
+        assert isinstance(reply, Ack), f"{type_name}: {reply}, expected ACK"
+
+
+def flash_write(offset: int, data: bytes) -> bytes:
+    return struct.pack("<II", offset, zlib.crc32(data)) + data
 
 
 def info_json(port: str) -> dict:
@@ -134,14 +268,17 @@ def send_frame(port: str, info: dict, frame_id: int, cells: np.ndarray, timeout:
     raise AssertionError(f"no ACK for PRESENT within {timeout} s")
 
 
-def test_qemu_boots_answers_info_and_shows_a_frame(qemu_hex256):
+def test_qemu_bootloader_starts_the_application_which_answers_info_and_shows_a_frame(hex256, boot_qemu):
     expected = latpanel("layout", "check", str(ROOT / "hw_layouts" / "hex256.json"), "--json")
     assert expected.returncode == 0, expected.stderr
     layout = json.loads(expected.stdout)
+    out, full = hex256
 
-    port = qemu_hex256.pty()
+    port = boot_qemu(full)
     first = info_json(port)
     info, stats = first["info"], first["stats"]
+    assert info["flags"] & BOOTLOADER_PRESENT and not info["flags"] & IN_BOOTLOADER, info
+    assert info["firmware_version"] == read_image((out / "latpanel.lpfw").read_bytes()).firmware_version
     assert info["layout_id"] == layout["layout_id"]
     assert info["board_id"] == 2
     assert info["cells_per_module"] * info["module_count"] == layout["cells"]
@@ -166,3 +303,99 @@ def test_qemu_boots_answers_info_and_shows_a_frame(qemu_hex256):
         time.sleep(0.5)
     assert stats["frames_received"] == 1 and stats["frame_crc_errors"] == 0
     assert stats["uptime_ms"] > first["stats"]["uptime_ms"]
+
+
+def test_qemu_enter_bootloader_survives_the_reset_and_boot_or_reset_return(hex256, boot_qemu):
+    out, full = hex256
+    payload = (out / "latpanel.bin").read_bytes()
+    built = read_image((out / "latpanel.lpfw").read_bytes())
+    # A record with another version than the built-in one: the application's INFO must report
+    # the record it was started from, read through the port's flash region at 0x08004000.
+    record = write_image(payload, 2, built.layout_id, 0x020304, 0x08008000)[:HEADER_SIZE]
+    link = Link(boot_qemu(full[:SECTOR] + pad(record, SECTOR) + full[2 * SECTOR:]))
+    try:
+        app = link.hello()
+        assert app.flags == BOOTLOADER_PRESENT and app.firmware_version == 0x020304, app
+        assert app.layout_id == built.layout_id and app.cells_per_module > 0
+
+        link.expect_nak("ENTER_BOOTLOADER", struct.pack("<I", KEY ^ 1), "BAD_VALUE")
+        assert link.hello().flags == BOOTLOADER_PRESENT  # a wrong key changes nothing
+        link.expect_ack("ENTER_BOOTLOADER", struct.pack("<I", KEY))
+        boot = link.hello()  # the request word in .noinit RAM survived QEMU's system reset
+        assert boot.flags == BOOTLOADER_PRESENT | IN_BOOTLOADER, boot
+        assert boot.firmware_version == boot_version() and boot.board_id == 2
+        assert boot.layout_id == built.layout_id  # the installed image passes its CRC check
+        assert (boot.cells_per_module, boot.module_count, boot.channels) == (0, 0, 0)
+        link.expect_nak("SET_BRIGHTNESS", struct.pack("<B", 100), "WRONG_MODE")
+
+        link.expect_ack("BOOT")
+        again = link.hello()
+        assert again.flags == BOOTLOADER_PRESENT and again.firmware_version == 0x020304, again
+
+        link.expect_ack("ENTER_BOOTLOADER", struct.pack("<I", KEY))
+        assert link.hello().flags & IN_BOOTLOADER
+        link.expect_ack("RESET")  # the bootloader decides afresh: no request, a valid image
+        assert link.hello().flags == BOOTLOADER_PRESENT
+    finally:
+        link.close()
+
+
+def test_qemu_one_flipped_payload_byte_keeps_the_bootloader(hex256, boot_qemu):
+    _, full = hex256
+    flipped = bytearray(full)
+    flipped[2 * SECTOR + 1000] ^= 0x01
+    link = Link(boot_qemu(bytes(flipped)))
+    try:
+        info = link.hello()
+        assert info.flags == BOOTLOADER_PRESENT | IN_BOOTLOADER, info
+        assert info.layout_id == 0 and info.firmware_version == boot_version()
+        link.expect_nak("BOOT", b"", "NO_IMAGE")  # never jumps into an image that fails its CRC
+        # UPDATE_BEGIN erases the record sector first; QEMU cannot, and the read-back says so.
+        link.expect_nak("UPDATE_BEGIN", full[SECTOR:SECTOR + HEADER_SIZE], "FLASH_ERROR")
+        assert link.hello().flags == BOOTLOADER_PRESENT | IN_BOOTLOADER  # still serving
+    finally:
+        link.close()
+
+
+def test_qemu_bootloader_alone_serves_and_reports_flash_errors(hex256, boot_qemu):
+    out, full = hex256
+    header = full[SECTOR:SECTOR + HEADER_SIZE]
+    payload = (out / "latpanel.bin").read_bytes()
+    assert len(payload) <= SECTOR  # hex256: the image lies in the slot's first sector
+    # A blank chip after the bootloader was written: the record sector and the slot's first
+    # sector erased (0xFF).
+    link = Link(boot_qemu(pad(full[:SECTOR], SECTOR) + b"\xff" * (2 * SECTOR)))
+    try:
+        info = link.hello()
+        assert info.flags == BOOTLOADER_PRESENT | IN_BOOTLOADER and info.layout_id == 0, info
+        link.expect_nak("BOOT", b"", "NO_IMAGE")
+        link.expect_nak("FLASH_ERASE", struct.pack("<I", 0), "NO_UPDATE")
+        link.expect_ack("UPDATE_BEGIN", header)  # the record sector already reads erased
+        link.expect_ack("FLASH_ERASE", struct.pack("<I", 0))  # so does the slot's first sector
+        # QEMU 7.2 has no flash interface: programming leaves the bytes as they were.
+        link.expect_nak("FLASH_WRITE", flash_write(0, payload[:1024]), "FLASH_ERROR")
+        link.expect_nak("UPDATE_VERIFY", b"", "VERIFY_FAILED")
+        assert link.hello().flags == BOOTLOADER_PRESENT | IN_BOOTLOADER
+    finally:
+        link.close()
+
+
+def test_qemu_erase_and_record_write_fail_as_flash_error(hex256, boot_qemu):
+    out, full = hex256
+    header = full[SECTOR:SECTOR + HEADER_SIZE]
+    # A power cut after UPDATE_BEGIN: the record sector erased, the application still in the slot.
+    link = Link(boot_qemu(full[:SECTOR] + b"\xff" * SECTOR + full[2 * SECTOR:]))
+    try:
+        info = link.hello()
+        assert info.flags == BOOTLOADER_PRESENT | IN_BOOTLOADER and info.layout_id == 0, info
+        link.expect_ack("UPDATE_BEGIN", header)
+        link.expect_nak("FLASH_ERASE", struct.pack("<I", 1), "BAD_OFFSET")
+        link.expect_nak("FLASH_ERASE", struct.pack("<I", 0), "FLASH_ERROR")  # the bytes stay
+        link.expect_nak("FLASH_WRITE", flash_write(4, bytes(16)), "FLASH_ERROR")
+        # The slot still holds the image the header describes, so the CRC matches, but the
+        # record cannot be written: FLASH_ERROR, and nothing becomes bootable.
+        link.expect_nak("UPDATE_VERIFY", b"", "FLASH_ERROR")
+        link.expect_nak("BOOT", b"", "NO_IMAGE")
+        assert link.hello().flags == BOOTLOADER_PRESENT | IN_BOOTLOADER
+    finally:
+        link.close()

@@ -18,7 +18,9 @@ from latpanel.protocol.frames import (
     bytes_per_cell, cells_per_packet, frame_packets, pack_cells, reassemble, unpack_cells,
 )
 from latpanel.protocol.hid import REPORT_SIZE, HidDecoder, report_bytes
-from latpanel.protocol.messages import MESSAGE_CLASSES, FrameData, Present, SetLut, decode, encode, wire
+from latpanel.protocol.messages import (
+    MESSAGE_CLASSES, FlashWrite, FrameData, Present, Sector, SetLut, Slot, UpdateBegin, decode, encode, wire,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 SETTINGS = settings(deadline=None, max_examples=60, suppress_health_check=[HealthCheck.too_slow])
@@ -55,9 +57,13 @@ MAX = {"B": 0xFF, "H": 0xFFFF, "I": 0xFFFFFFFF}
 def messages_of(cls, tail_size=300):
     kwargs = {name: st.integers(0, MAX[code]) for name, code in cls._FIXED}
     if cls._TAIL == "bytes":
-        kwargs["data"] = st.binary(max_size=tail_size)
+        exact = cls._TAIL_SIZE
+        kwargs["data"] = st.binary(min_size=exact or 0, max_size=exact if exact is not None else tail_size)
     elif cls._TAIL == "u16[]":
         kwargs["values"] = st.lists(st.integers(0, 0xFFFF), max_size=tail_size // 2).map(tuple)
+    elif cls._TAIL == "sectors":
+        u32 = st.integers(0, 0xFFFFFFFF)
+        kwargs["sectors"] = st.lists(st.builds(Sector, u32, u32, u32), max_size=tail_size // 12).map(tuple)
     return st.builds(cls, **kwargs)
 
 
@@ -129,6 +135,28 @@ def test_decode_errors_carry_their_codes():
             decode(type_, payload)
         assert info.value.code == code, (type_, payload)
     assert decode(MsgType.SET_LUT, b"\x01\x00\xa0\x0f") == SetLut(1, 0, (4000,))
+
+
+def test_update_messages_check_their_tails():
+    slot_head = bytes(19)
+    for type_, payload in [(MsgType.UPDATE_BEGIN, bytes(35)), (MsgType.UPDATE_BEGIN, bytes(37)),
+                           (MsgType.SLOT, slot_head + bytes(11)), (MsgType.SLOT, slot_head + bytes(13)),
+                           (MsgType.FLASH_WRITE, bytes(7))]:
+        with pytest.raises(ProtocolError) as info:
+            decode(type_, payload)
+        assert info.value.code == ErrorCode.BAD_LENGTH, (type_, len(payload))
+    assert decode(MsgType.SLOT, slot_head + bytes(range(24))).sectors == (
+        Sector(0x03020100, 0x07060504, 0x0B0A0908), Sector(0x0F0E0D0C, 0x13121110, 0x17161514))
+    assert decode(MsgType.FLASH_WRITE, bytes(8)) == FlashWrite(0, 0, b"")
+    with pytest.raises(ProtocolError) as info:
+        UpdateBegin(bytes(30))
+    assert info.value.code == ErrorCode.BAD_VALUE
+    for bad in [(1, 2), {"offset": 1}, Sector(0, 0, 0) and (0, 0, 1 << 32)]:
+        with pytest.raises(ProtocolError) as info:
+            Slot(0, 0, 0, 0, 0, 0, 0, (bad,))
+        assert info.value.code == ErrorCode.BAD_VALUE, bad
+    assert Slot(0, 0, 0, 0, 0, 0, 0, [{"offset": 1, "size": 2, "crc": 3}, (4, 5, 6)]).sectors == (
+        Sector(1, 2, 3), Sector(4, 5, 6))
 
 
 def test_out_of_range_fields_are_bad_values():

@@ -60,7 +60,7 @@ def test_committed_vectors_are_what_the_generator_writes():
 
 def test_constants_match_constants_json():
     assert set(CONSTANTS) == {"protocol_version", "header", "min_packet", "types", "errors",
-                              "pixel_formats", "patterns", "reserved_update_types"}
+                              "pixel_formats", "patterns", "update", "reserved_update_types"}
     assert constants.PROTOCOL_VERSION == CONSTANTS["protocol_version"]
     assert constants.MIN_PACKET == CONSTANTS["min_packet"]
     assert CONSTANTS["header"] == "type u8, seq u16 LE" and constants.HEADER_SIZE == 3
@@ -69,6 +69,20 @@ def test_constants_match_constants_json():
         assert {m.name: m.value for m in enum} == CONSTANTS[key], key
     assert {k: list(v) for k, v in constants.RESERVED_UPDATE_TYPES.items()} == \
         CONSTANTS["reserved_update_types"]
+
+
+def test_update_constants_match_constants_json():
+    update = CONSTANTS["update"]
+    assert set(update) == {"enter_bootloader_key", "image_header_size", "slot_sectors_per_reply", "image_state",
+                           "info_flags", "flash_write_overhead"}
+    assert constants.ENTER_BOOTLOADER_KEY == update["enter_bootloader_key"]
+    assert constants.ENTER_BOOTLOADER_KEY.to_bytes(4, "little") == b"BOOT"
+    assert constants.IMAGE_HEADER_SIZE == update["image_header_size"]
+    assert constants.FLASH_WRITE_OVERHEAD == update["flash_write_overhead"]
+    assert constants.SLOT_SECTORS_PER_REPLY == update["slot_sectors_per_reply"]
+    assert 19 + 12 * constants.SLOT_SECTORS_PER_REPLY <= 1024 < 19 + 12 * (constants.SLOT_SECTORS_PER_REPLY + 1)
+    assert {m.name: m.value for m in constants.ImageState} == update["image_state"]
+    assert {m.name: m.value for m in constants.InfoFlag} == update["info_flags"]
 
 
 def test_reserved_update_types_are_free():

@@ -52,12 +52,33 @@ uint32_t lp_port_shift_ns_per_bit(void);
 /* Microseconds since boot, wrapping at 2^32. */
 uint32_t lp_port_micros(void);
 
-/* Flash for the bootloader and settings (issue 7). Offsets are relative to the port's update
- * region; return 0 on success, negative on failure. */
+/* Flash: the port's update region, offsets from its start. Sector 0 is the bootloader's record
+ * sector, sectors 1... the application slot (protocol/SPEC.md section 8). NOR semantics on every
+ * port: erase sets 0xFF, a write only clears bits. Return 0 on success, negative on failure. */
 size_t lp_port_flash_size(void);
+/* Erase sector index of the region: its offset and size. False past the last sector. */
+bool lp_port_flash_sector(uint32_t index, uint32_t *offset, uint32_t *size);
+/* Erases whole sectors: offset and offset + len on sector boundaries (else negative). */
 int lp_port_flash_erase(uint32_t offset, uint32_t len);
 int lp_port_flash_write(uint32_t offset, const uint8_t *data, uint32_t len);
 int lp_port_flash_read(uint32_t offset, uint8_t *data, uint32_t len);
+
+/* The address the application slot's first byte runs at: an image's load_address must equal it
+ * (STM32F4 0x08008000, host port 0). */
+uint32_t lp_port_slot_address(void);
+
+/* ---- bootloader hand-over ---- */
+
+/* True when a bootloader is installed (INFO flags bit 0). */
+bool lp_port_has_bootloader(void);
+/* Leaves a request that survives the reset (STM32F4: a RAM word outside .data/.bss), then resets
+ * into the bootloader. Does not return on a board; the host port switches once the poll returns. */
+void lp_port_reset_to_bootloader(void);
+/* Bootloader, at start: true once after lp_port_reset_to_bootloader (and clears the request). */
+bool lp_port_take_boot_request(void);
+/* Bootloader: hands over to the image in the slot (checked before by the caller). Does not return
+ * on a board; the host port switches once the poll returns. */
+void lp_port_start_application(void);
 
 void lp_port_reset(void);
 void lp_port_watchdog_kick(void);

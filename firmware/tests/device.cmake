@@ -5,9 +5,13 @@
 set(LP_DEVICE_LAYOUT ${CMAKE_CURRENT_SOURCE_DIR}/../hw_layouts/quad1024.json CACHE FILEPATH
     "layout built into the host firmware and the device tests")
 set(LP_SRC_CORE ${CMAKE_CURRENT_SOURCE_DIR}/src/core)
+set(LP_SRC_BOOT ${CMAKE_CURRENT_SOURCE_DIR}/src/boot)
 set(LP_PORT_HOST ${CMAKE_CURRENT_SOURCE_DIR}/ports/host)
+# The application reads the installed image's record (INFO firmware_version): lp_image.c is part
+# of it; the bootloader is lp_image.c with lp_boot*.c.
 set(LP_DEVICE_SOURCES ${LP_SRC_CORE}/lp_core.c ${LP_SRC_CORE}/lp_device.c ${LP_SRC_CORE}/lp_frames.c
-    ${LP_SRC_CORE}/lp_patterns.c)
+    ${LP_SRC_CORE}/lp_patterns.c ${LP_SRC_BOOT}/lp_image.c)
+set(LP_BOOT_SOURCES ${LP_SRC_BOOT}/lp_boot.c ${LP_SRC_BOOT}/lp_boot_slot.c)
 set(LP_HOST_PORT_SOURCES ${LP_PORT_HOST}/lp_port_host_link.c ${LP_PORT_HOST}/lp_port_host_misc.c)
 
 # The layout header, generated at build time from the layout file (never committed). One directory
@@ -45,7 +49,7 @@ foreach(json IN LISTS LP_DEVICE_TEST_LAYOUTS)
                  ${LP_DEVICE_SOURCES} ${LP_HOST_PORT_SOURCES})
   add_dependencies(${exe} lp_layout_${name})
   target_include_directories(${exe} PRIVATE tests ${layout_dir} ${LP_SRC_CORE} ${CMAKE_CURRENT_SOURCE_DIR}/src
-                             ${LP_PORT_HOST})
+                             ${LP_SRC_BOOT} ${LP_PORT_HOST})
   target_link_libraries(${exe} PRIVATE lp_protocol_test) # strict flags and sanitizers come with it
   foreach(suite IN LISTS LP_DEVICE_SUITES)
     add_test(NAME device.${name}.${suite} COMMAND ${exe} ${suite})
@@ -72,12 +76,39 @@ foreach(cc IN ITEMS gcc clang arm-none-eabi-gcc)
   if(exe)
     add_test(NAME device.builds.${cc}
              COMMAND ${exe} ${extra} -std=c11 ${LP_STRICT} -I${layout_dir} -I${LP_SRC_CORE}
-                     -I${CMAKE_CURRENT_SOURCE_DIR}/src -I${LP_CORE_DIR} -c ${LP_DEVICE_SOURCES}
+                     -I${CMAKE_CURRENT_SOURCE_DIR}/src -I${LP_SRC_BOOT} -I${LP_CORE_DIR} -c ${LP_DEVICE_SOURCES}
              WORKING_DIRECTORY ${dir})
+    # The bootloader core with the codec, as the STM32F4's sector-0 build compiles it: only
+    # lp_port.h, the codec and lp_image, no layout, no display.
+    set(bdir ${CMAKE_CURRENT_BINARY_DIR}/boot-${cc})
+    file(MAKE_DIRECTORY ${bdir})
+    add_test(NAME boot.builds.${cc}
+             COMMAND ${exe} ${extra} -std=c11 ${LP_STRICT} -I${CMAKE_CURRENT_SOURCE_DIR}/src -I${LP_SRC_BOOT}
+                     -I${LP_CORE_DIR} -c ${LP_SRC_BOOT}/lp_image.c ${LP_BOOT_SOURCES}
+             WORKING_DIRECTORY ${bdir})
   else()
     add_test(NAME device.builds.${cc} COMMAND ${CMAKE_COMMAND} -E echo "${cc} not installed")
     set_tests_properties(device.builds.${cc} PROPERTIES SKIP_REGULAR_EXPRESSION "not installed")
+    add_test(NAME boot.builds.${cc} COMMAND ${CMAKE_COMMAND} -E echo "${cc} not installed")
+    set_tests_properties(boot.builds.${cc} PROPERTIES SKIP_REGULAR_EXPRESSION "not installed")
   endif()
+endforeach()
+add_test(NAME core.includes.boot
+         COMMAND ${CMAKE_COMMAND} -DDIR=${LP_SRC_BOOT} -P ${CMAKE_CURRENT_SOURCE_DIR}/tests/check_core_includes.cmake)
+
+# The bootloader (and the application's update side) on the host port: in-memory pipe, in-RAM
+# flash, the display double.
+set(LP_BOOT_SUITES image_header image_state slot_geometry update_sequence get_slot naks_begin naks_erase
+    naks_write naks_verify_boot naks_other packet_errors handover never_boots_bad power_cut
+    app_enter_bootloader app_update_messages app_info)
+add_executable(lp_test_boot tests/test_boot.c tests/lp_display_double.c tests/lp_test.c
+               ${LP_DEVICE_SOURCES} ${LP_BOOT_SOURCES} ${LP_HOST_PORT_SOURCES})
+add_dependencies(lp_test_boot lp_layout_${LP_DEVICE_LAYOUT_NAME})
+target_include_directories(lp_test_boot PRIVATE tests ${layout_dir} ${LP_SRC_CORE} ${CMAKE_CURRENT_SOURCE_DIR}/src
+                           ${LP_SRC_BOOT} ${LP_PORT_HOST})
+target_link_libraries(lp_test_boot PRIVATE lp_protocol_test)
+foreach(suite IN LISTS LP_BOOT_SUITES)
+  add_test(NAME boot.${suite} COMMAND lp_test_boot ${suite})
 endforeach()
 # The whole of src/core (device and display); the display's lock-free hand-over to the scan
 # interrupt uses <stdatomic.h>'s signal fence, a freestanding C11 header.
@@ -92,11 +123,16 @@ if(EXISTS ${LP_DISPLAY_C})
   file(GLOB LP_DISPLAY_SOURCES CONFIGURE_DEPENDS ${LP_SRC_CORE}/lp_display.c ${LP_SRC_CORE}/lp_color*.c
        ${LP_SRC_CORE}/lp_bitplanes*.c ${LP_SRC_CORE}/lp_scan*.c)
   set(LP_HOST_DRIVE ${LP_PORT_HOST}/lp_port_host_drive.c)
+  # The host port's boot ROM (choosing bootloader or application at each reset), once it exists.
+  set(LP_HOST_BOOT_ROM "")
+  if(EXISTS ${LP_PORT_HOST}/lp_host_boot.c)
+    set(LP_HOST_BOOT_ROM ${LP_PORT_HOST}/lp_host_boot.c)
+  endif()
   add_library(lp_host_firmware_core STATIC ${LP_DEVICE_SOURCES} ${LP_DISPLAY_SOURCES} ${LP_HOST_PORT_SOURCES}
-              ${LP_HOST_DRIVE})
+              ${LP_HOST_DRIVE} ${LP_BOOT_SOURCES} ${LP_HOST_BOOT_ROM})
   add_dependencies(lp_host_firmware_core lp_layout_${LP_DEVICE_LAYOUT_NAME})
   target_include_directories(lp_host_firmware_core PUBLIC ${layout_dir} ${LP_SRC_CORE}
-                             ${CMAKE_CURRENT_SOURCE_DIR}/src ${LP_PORT_HOST})
+                             ${CMAKE_CURRENT_SOURCE_DIR}/src ${LP_SRC_BOOT} ${LP_PORT_HOST})
   target_link_libraries(lp_host_firmware_core PUBLIC lp_protocol_test)
   add_executable(latpanel_fw_host ${LP_PORT_HOST}/main.c)
   target_link_libraries(latpanel_fw_host PRIVATE lp_host_firmware_core)

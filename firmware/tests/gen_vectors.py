@@ -22,7 +22,13 @@ EVENTS = {"BAD_CRC": "LP_DEC_ERR_BAD_CRC", "FRAMING": "LP_DEC_ERR_FRAMING",
 CONSTANT_PREFIXES = {"types": "LP_TYPE_", "errors": "LP_ERR_", "pixel_formats": "LP_PIXEL_",
                      "patterns": "LP_PATTERN_"}
 # The tail fields of the MESSAGES table and how the C structs hold them.
-TAILS = {"data": "bytes", "values": "u16[]"}
+TAILS = {"data": "bytes", "values": "u16[]", "sectors": "sectors[]"}
+# constants.json "update": C names of its scalar entries and prefixes of its groups.
+UPDATE_SCALARS = {"enter_bootloader_key": "LP_UPDATE_ENTER_BOOTLOADER_KEY",
+                  "image_header_size": "LP_UPDATE_IMAGE_HEADER_SIZE",
+                  "slot_sectors_per_reply": "LP_UPDATE_SLOT_SECTORS_PER_REPLY",
+                  "flash_write_overhead": "LP_UPDATE_FLASH_WRITE_OVERHEAD"}
+UPDATE_GROUPS = {"image_state": "LP_IMAGE_STATE_", "info_flags": "LP_INFO_FLAG_"}
 # Fuzz seed header: flags (bit 0: input is HID reports), max_payload u16 LE; see fuzz_decoder.c.
 SEED_MAX_PAYLOAD = 1024
 
@@ -57,6 +63,13 @@ def constants(doc: dict, h: Header) -> None:
             ("LP_HEADER_SIZE", 3), ("LP_CRC_SIZE", 4)]
     for group, prefix in CONSTANT_PREFIXES.items():
         rows += [(prefix + name, value) for name, value in doc[group].items()]
+    for key, value in doc["update"].items():
+        if key in UPDATE_SCALARS:
+            rows.append((UPDATE_SCALARS[key], value))
+        elif key in UPDATE_GROUPS:
+            rows += [(UPDATE_GROUPS[key] + name, v) for name, v in value.items()]
+        else:
+            sys.exit(f"gen_vectors: constants.json update has a new entry {key!r}: carry it into the C codec")
     for side in ("host", "device"):
         first, last = doc["reserved_update_types"][side]
         rows += [(f"LP_RESERVED_UPDATE_{side.upper()}_FIRST", first),
@@ -89,6 +102,15 @@ def messages(doc: dict, h: Header) -> None:
                 for k, v in enumerate(value):
                     checks.append(f"    bad += vec_check_field(\"lp_msg_lut_value({k})\", "
                                   f"lp_msg_lut_value(&m->{member}, {k}), {v}UL);")
+            elif TAILS.get(field) == "sectors[]":
+                raw = b"".join(e[k].to_bytes(4, "little") for e in value for k in ("offset", "size", "crc"))
+                arr = h.array(raw)
+                inits += [f".sectors = {arr if value else 'NULL'}", f".sectors_count = {len(value)}"]
+                checks.append(f"    bad += vec_check_tail({c_string(ref)}, {ref}, {ref}_count * 12, {arr}, {len(raw)});")
+                for k, e in enumerate(value):
+                    for part in ("offset", "size", "crc"):
+                        checks.append(f"    bad += vec_check_field(\"lp_msg_slot_sector({k}).{part}\", "
+                                      f"lp_msg_slot_sector(&m->{member}, {k}).{part}, {e[part]}UL);")
             else:
                 inits.append(f".{field} = {value}UL")
                 checks.append(f"    bad += vec_check_field({c_string(ref)}, {ref}, {value}UL);")

@@ -44,6 +44,9 @@ static void poll_all(void)
 
 static void boot(void)
 {
+    /* A board without a bootloader and with nothing installed: INFO is the built-in one. */
+    lp_host_set_has_bootloader(-1);
+    lp_host_flash_clear();
     lp_host_set_link_pipe();
     lp_host_clock_virtual(1000);
     lp_core_init();
@@ -605,8 +608,9 @@ static void nak_requests(void)
     show_frame(1, frame_a);
     const uint8_t B = LP_FRAME_BUFFERS;
     static const uint8_t pay[16] = {0};
-    static const uint8_t unknown[] = {0x04, 0x12, 0x26, 0x30, 0x35, 0x3F, 0x7F, 0x81, 0x83, 0x90,
-                                      0x91, 0x92, 0xB0, 0xFF};
+    /* 0x30-0x37 are update messages now (test_boot.c); 0x38-0x3F stay reserved. */
+    static const uint8_t unknown[] = {0x04, 0x12, 0x26, 0x38, 0x3F, 0x7F, 0x81, 0x83, 0x90,
+                                      0x91, 0x92, 0xB0, 0xB1, 0xB2, 0xFF};
     for (size_t i = 0; i < COUNT(unknown); i++) {
         uint16_t s = send_packet(unknown[i], pay, 4);
         poll_all();
@@ -1191,7 +1195,8 @@ static void host_port(void)
     /* Flash: erased is 0xFF, writes clear bits only, out of range fails. */
     uint8_t b[4] = {0};
     CHECK(lp_host_flash_file(NULL) == 0 && lp_port_flash_size() == LP_HOST_FLASH_SIZE);
-    CHECK(lp_port_flash_erase(0, 4096) == 0 && lp_port_flash_read(0, b, 4) == 0 && b[0] == 0xFF);
+    CHECK(lp_port_flash_erase(0, 16384) == 0 && lp_port_flash_read(0, b, 4) == 0 && b[0] == 0xFF);
+    CHECK(lp_port_flash_erase(0, 4096) == -2); /* whole sectors only */
     static const uint8_t w[4] = {0x12, 0x34, 0x56, 0x78};
     CHECK(lp_port_flash_write(0, w, 4) == 0 && lp_port_flash_read(0, b, 4) == 0 && memcmp(b, w, 4) == 0);
     static const uint8_t w2[1] = {0xFF};

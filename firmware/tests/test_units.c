@@ -25,7 +25,8 @@ static const uint8_t all_types[] = {
     LP_TYPE_HELLO, LP_TYPE_PING, LP_TYPE_GET_STATS, LP_TYPE_FRAME_DATA, LP_TYPE_PRESENT,
     LP_TYPE_SET_BRIGHTNESS, LP_TYPE_SET_LUT, LP_TYPE_SET_POWER_LIMIT, LP_TYPE_SET_BLANK_TIMEOUT,
     LP_TYPE_SET_SCAN, LP_TYPE_TEST_PATTERN, LP_TYPE_INFO, LP_TYPE_PONG, LP_TYPE_STATS, LP_TYPE_ACK,
-    LP_TYPE_NAK, LP_TYPE_CREDIT,
+    LP_TYPE_NAK, LP_TYPE_CREDIT, LP_TYPE_ENTER_BOOTLOADER, LP_TYPE_GET_SLOT, LP_TYPE_UPDATE_BEGIN,
+    LP_TYPE_FLASH_ERASE, LP_TYPE_FLASH_WRITE, LP_TYPE_UPDATE_VERIFY, LP_TYPE_BOOT, LP_TYPE_RESET, LP_TYPE_SLOT,
 };
 
 static void crc(void)
@@ -276,7 +277,11 @@ static void messages_lengths(void)
         uint8_t t = all_types[k];
         int fixed = lp_msg_fixed_len(t);
         CHECK(fixed >= 0 && fixed <= LP_MSG_MAX_FIXED);
-        int tail = t == LP_TYPE_PING || t == LP_TYPE_PONG || t == LP_TYPE_FRAME_DATA || t == LP_TYPE_SET_LUT;
+        int tail = t == LP_TYPE_PING || t == LP_TYPE_PONG || t == LP_TYPE_FRAME_DATA || t == LP_TYPE_SET_LUT ||
+                   t == LP_TYPE_UPDATE_BEGIN || t == LP_TYPE_FLASH_WRITE || t == LP_TYPE_SLOT;
+        /* Tails of whole elements wider than a byte: one byte more is not a whole element. */
+        int wide = t == LP_TYPE_SET_LUT || t == LP_TYPE_SLOT;
+        size_t elem = t == LP_TYPE_SLOT ? LP_UPDATE_SLOT_SECTOR_SIZE : 2;
         lp_msg m;
         CHECKF(lp_msg_decode(t, payload, (size_t)fixed, &m) == LP_OK && m.type == t, "type 0x%02x", t);
         /* Decode then encode is the identity. */
@@ -287,12 +292,17 @@ static void messages_lengths(void)
             CHECKF(lp_msg_encode(&(lp_msg){.type = t}, out, (size_t)fixed - 1) == -1, "type 0x%02x", t);
         }
         lp_error longer = lp_msg_decode(t, payload, (size_t)fixed + 1, &m);
-        CHECKF(longer == (tail && t != LP_TYPE_SET_LUT ? LP_OK : LP_ERR_BAD_LENGTH), "type 0x%02x long: %d", t,
+        CHECKF(longer == (tail && !wide ? LP_OK : LP_ERR_BAD_LENGTH), "type 0x%02x long: %d", t,
                (int)longer);
         if (tail) {
-            CHECK(lp_msg_decode(t, payload, (size_t)fixed + 2, &m) == LP_OK);
-            CHECK(lp_msg_encode(&m, out, sizeof out) == fixed + 2 && memcmp(out, payload, (size_t)fixed + 2) == 0);
-            CHECK(lp_msg_encode(&m, out, (size_t)fixed + 1) == -1);
+            size_t more = wide ? elem : 2;
+            CHECK(lp_msg_decode(t, payload, (size_t)fixed + more, &m) == LP_OK);
+            CHECK(lp_msg_encode(&m, out, sizeof out) == (ptrdiff_t)(fixed + more) &&
+                  memcmp(out, payload, (size_t)fixed + more) == 0);
+            CHECK(lp_msg_encode(&m, out, (size_t)fixed + more - 1) == -1);
+            if (wide) {
+                CHECKF(lp_msg_decode(t, payload, (size_t)fixed + more + 1, &m) == LP_ERR_BAD_LENGTH, "type 0x%02x", t);
+            }
         }
         /* The one-step packet encoder refuses a buffer one byte short. */
         CHECK(lp_msg_decode(t, payload, (size_t)fixed, &m) == LP_OK);
@@ -310,6 +320,16 @@ static void messages_lengths(void)
     CHECK(lp_msg_decode(LP_TYPE_SET_LUT, lut, 3, &m) == LP_ERR_BAD_LENGTH);
     CHECK(lp_msg_decode(LP_TYPE_SET_LUT, lut, 4, &m) == LP_OK && m.set_lut.values_count == 1 &&
           lp_msg_lut_value(&m.set_lut, 0) == 0x1234 && m.set_lut.channel == 2 && m.set_lut.first == 10);
+    /* SLOT: entries read and written little-endian, 12 bytes each. */
+    uint8_t raw[2 * LP_UPDATE_SLOT_SECTOR_SIZE];
+    lp_msg_slot_put_sector(raw, 0, &(lp_slot_sector){0x00000000u, 0x4000u, 0xDEADBEEFu});
+    lp_msg_slot_put_sector(raw, 1, &(lp_slot_sector){0x4000u, 0x10000u, 0x01020304u});
+    CHECK(raw[12] == 0x00 && raw[13] == 0x40 && raw[20] == 0x04 && raw[23] == 0x01);
+    uint8_t slot_payload[19 + sizeof raw] = {0};
+    memcpy(slot_payload + 19, raw, sizeof raw);
+    CHECK(lp_msg_decode(LP_TYPE_SLOT, slot_payload, sizeof slot_payload, &m) == LP_OK && m.slot.sectors_count == 2);
+    CHECK(lp_msg_slot_sector(&m.slot, 1).offset == 0x4000u && lp_msg_slot_sector(&m.slot, 1).size == 0x10000u &&
+          lp_msg_slot_sector(&m.slot, 1).crc == 0x01020304u && lp_msg_slot_sector(&m.slot, 0).crc == 0xDEADBEEFu);
     /* Unknown and reserved types are refused both ways. */
     for (unsigned t = LP_RESERVED_UPDATE_HOST_FIRST; t <= LP_RESERVED_UPDATE_DEVICE_LAST; t++) {
         if (t > LP_RESERVED_UPDATE_HOST_LAST && t < LP_RESERVED_UPDATE_DEVICE_FIRST) {
@@ -318,7 +338,7 @@ static void messages_lengths(void)
         CHECK(lp_msg_decode((uint8_t)t, payload, 4, &m) == LP_ERR_UNKNOWN_TYPE);
     }
     uint8_t out[16];
-    CHECK(lp_msg_encode(&(lp_msg){.type = 0x30}, out, sizeof out) == -1);
+    CHECK(lp_msg_encode(&(lp_msg){.type = LP_RESERVED_UPDATE_HOST_FIRST}, out, sizeof out) == -1);
     CHECK(lp_msg_encode_packet(&(lp_msg){.type = 0x00}, 0, out, sizeof out) == 0);
     int ok = 1;
     CHECK(lp_msg_payload_len(&(lp_msg){.type = 0xFF}, &ok) == 0 && !ok);

@@ -60,6 +60,9 @@ static void check_zero_copy(const vec_message *v, const lp_msg *m, const uint8_t
     case LP_TYPE_PONG: tail = m->pong.data; len = m->pong.data_len; break;
     case LP_TYPE_FRAME_DATA: tail = m->frame_data.data; len = m->frame_data.data_len; break;
     case LP_TYPE_SET_LUT: tail = m->set_lut.values; len = m->set_lut.values_count * 2; break;
+    case LP_TYPE_UPDATE_BEGIN: tail = m->update_begin.data; len = m->update_begin.data_len; break;
+    case LP_TYPE_FLASH_WRITE: tail = m->flash_write.data; len = m->flash_write.data_len; break;
+    case LP_TYPE_SLOT: tail = m->slot.sectors; len = m->slot.sectors_count * LP_UPDATE_SLOT_SECTOR_SIZE; break;
     default: return;
     }
     if (len == 0) {

@@ -20,7 +20,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import cli_info, cli_lattice, cli_layout, cli_sim, cli_stream
+    from . import cli_flash, cli_info, cli_lattice, cli_layout, cli_sim, cli_stream
 
     parser = _Parser(prog="latpanel", description=__doc__.splitlines()[0] if __doc__ else None)
     parser.description = "Design, build and drive LED panels on rank-1 lattices."
@@ -32,6 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
     cli_info.register(groups)
     cli_sim.register(groups)
     cli_stream.register(groups)
+    cli_flash.register(groups)
     return parser
 
 

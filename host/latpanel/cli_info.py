@@ -19,8 +19,9 @@ def register(groups) -> None:
     info = groups.add_parser(
         "info", help="show a panel's INFO and STATS",
         description="Open the panel's link, send HELLO and GET_STATS and print what the panel answers "
-                    "(INFO: board, firmware, layout id, sizes; STATS: frame and error counters). "
-                    "Exit 1 when there is no answer within the timeout.")
+                    "(INFO: board, firmware, layout id, sizes; STATS: frame and error counters). A device "
+                    "in its bootloader shows the bootloader's version and the installed image (GET_SLOT) "
+                    "instead of STATS. Exit 1 when there is no answer within the timeout.")
     info.add_argument("--port", required=True, metavar="PORT",
                       help="serial port or pyserial URL, e.g. /dev/ttyUSB0, /dev/pts/3, socket://host:7000")
     info.add_argument("--baud", type=positive(int), default=DEFAULT_BAUD, metavar="BAUD",
@@ -28,20 +29,25 @@ def register(groups) -> None:
     info.add_argument("--timeout", type=positive(float), default=3.0, metavar="S",
                       help="seconds to wait for both answers (default 3)")
     info.add_argument("--json", action="store_true",
-                      help='print {"info": {...}, "stats": {...}} as JSON (layout_id as 8 hex digits)')
+                      help='print {"info": {...}, "mode": "application"|"bootloader", "stats": {...}|null[, '
+                           '"slot": {...}]} as JSON (layout_id as 8 hex digits, flags also decoded)')
     info.set_defaults(handler=_info)
 
 
 def query(port: str, timeout: float, baud: int = DEFAULT_BAUD):
-    """(Info, Stats) from the panel on port; RuntimeFailure when it does not answer in time."""
+    """(Info, Stats, Slot) from the device on port; RuntimeFailure when it does not answer in time.
+    An application answers STATS and no SLOT (slot None); a bootloader answers SLOT and refuses
+    GET_STATS with WRONG_MODE (stats None)."""
     import serial
 
+    from .cli_sim import _register_url_handler
     from .protocol import PROTOCOL_VERSION, StreamDecoder, decode_packet, wire
-    from .protocol.constants import ErrorCode, MsgType
+    from .protocol.constants import ErrorCode, InfoFlag, MsgType
     from .protocol.errors import ProtocolError
     from .protocol.framing import FrameError
-    from .protocol.messages import GetStats, Hello, Info, Nak, Stats
+    from .protocol.messages import GetSlot, GetStats, Hello, Info, Nak, Slot, Stats
 
+    _register_url_handler()
     try:
         link = serial.serial_for_url(port, baudrate=baud, timeout=0.05, write_timeout=timeout)
     except ValueError as exc:  # a malformed URL or setting
@@ -49,21 +55,31 @@ def query(port: str, timeout: float, baud: int = DEFAULT_BAUD):
     except (serial.SerialException, OSError) as exc:
         raise RuntimeFailure(f"cannot open {port}: {exc}") from None
     decoder = StreamDecoder(1024)  # SPEC: hosts accept device packets up to 1024 payload bytes
-    info = stats = None
+    info = stats = slot = None
     seq = 0
+
+    def in_bootloader() -> bool:
+        return info is not None and bool(info.flags & InfoFlag.IN_BOOTLOADER)
+
+    def complete() -> bool:
+        return info is not None and (slot is not None if in_bootloader() else stats is not None)
+
     try:
         link.reset_input_buffer()
         link.write(b"\x00")  # flush: ends whatever a previous user left half-sent
         deadline = time.monotonic() + timeout
         next_send = 0.0
-        while time.monotonic() < deadline and (info is None or stats is None):
+        while time.monotonic() < deadline and not complete():
             now = time.monotonic()
             if now >= next_send:  # (re)send: a panel that is still booting drops what came early
                 out = b""
                 if info is None:
                     out += wire(Hello(PROTOCOL_VERSION), seq)
                     seq += 1
-                if stats is None:
+                if in_bootloader():
+                    out += wire(GetSlot(0), seq)
+                    seq += 1
+                elif stats is None:
                     out += wire(GetStats(), seq)
                     seq += 1
                 link.write(out)
@@ -78,27 +94,54 @@ def query(port: str, timeout: float, baud: int = DEFAULT_BAUD):
                 except ProtocolError:
                     continue
                 if isinstance(msg, Info):
+                    was = in_bootloader()
                     info = msg
+                    if in_bootloader() and not was:
+                        next_send = 0.0  # ask for the SLOT at once
                 elif isinstance(msg, Stats):
                     stats = msg
+                elif isinstance(msg, Slot):
+                    slot = msg
                 elif isinstance(msg, Nak) and msg.acked_type == MsgType.HELLO and msg.error == ErrorCode.BAD_VERSION:
                     raise RuntimeFailure(f"the panel on {port} does not speak protocol version {PROTOCOL_VERSION}")
     except (serial.SerialException, OSError) as exc:
         raise RuntimeFailure(f"{port}: {exc}") from None
     finally:
         link.close()
-    if info is None or stats is None:
-        missing = " and ".join(n for n, m in (("INFO", info), ("STATS", stats)) if m is None)
+    if not complete():
+        wanted = (("INFO", info), ("SLOT", slot) if in_bootloader() else ("STATS", stats))
+        missing = " and ".join(n for n, m in wanted if m is None)
         raise RuntimeFailure(f"no answer from {port} within {timeout:g} s (no {missing})")
-    return info, stats
+    return info, (None if in_bootloader() else stats), (slot if in_bootloader() else None)
 
 
-def as_dict(info, stats) -> dict:
+IMAGE_STATES = {0: "no image", 1: "valid image", 2: "image fails its CRC check"}
+
+
+def flags_dict(flags: int) -> dict:
+    return {"bootloader_present": bool(flags & 1), "in_bootloader": bool(flags & 2)}
+
+
+def as_dict(info, stats, slot=None) -> dict:
     from dataclasses import asdict
 
     i = asdict(info)
     i["layout_id"] = f"{info.layout_id:08x}"
-    return {"info": i, "stats": asdict(stats)}
+    i["flags_decoded"] = flags_dict(info.flags)
+    out = {"info": i, "mode": "bootloader" if info.flags & 2 else "application",
+           "stats": None if stats is None else asdict(stats)}
+    if slot is not None:
+        s = asdict(slot)
+        del s["acked_seq"], s["first"], s["sectors"]
+        s["image_state_name"] = IMAGE_STATES.get(slot.image_state, "unknown")
+        s["image_layout_id"] = f"{slot.image_layout_id:08x}"
+        s["image_version"] = _version(slot.image_version) if slot.image_state else None
+        out["slot"] = s
+    return out
+
+
+def _version(v: int) -> str:
+    return f"{v >> 16}.{v >> 8 & 0xFF}.{v & 0xFF}"
 
 
 def _bits(value: int, names: dict[int, str]) -> str:
@@ -109,7 +152,9 @@ def _bits(value: int, names: dict[int, str]) -> str:
     return ", ".join(parts) or "-"
 
 
-def text(port: str, info, stats) -> str:
+def text(port: str, info, stats, slot=None) -> str:
+    if info.flags & 2:
+        return bootloader_text(port, info, slot)
     fw = info.firmware_version
     formats = [name for f, name in PIXEL_FORMATS.items() if info.pixel_formats >> (f - 1) & 1]
     cells = info.cells_per_module * info.module_count
@@ -117,7 +162,7 @@ def text(port: str, info, stats) -> str:
         f"panel on {port}",
         f"  protocol       {info.protocol_version}",
         f"  board          {BOARDS.get(info.board_id, 'unknown')} ({info.board_id})",
-        f"  firmware       {fw >> 16}.{fw >> 8 & 0xFF}.{fw & 0xFF}",
+        f"  firmware       {_version(fw)}",
         f"  layout id      {info.layout_id:08x}",
         f"  cells          {cells} = {info.module_count} module{'s' if info.module_count != 1 else ''} x "
         f"{info.cells_per_module}, {info.channels} channels",
@@ -140,7 +185,27 @@ def text(port: str, info, stats) -> str:
     return "\n".join(lines)
 
 
+def bootloader_text(port: str, info, slot) -> str:
+    if slot.image_state == 1:
+        image = f"firmware {_version(slot.image_version)}, layout {slot.image_layout_id:08x} (valid: a reset starts it)"
+    elif slot.image_state == 2:
+        image = (f"firmware {_version(slot.image_version)}, layout {slot.image_layout_id:08x}, fails its CRC check "
+                 f"(flash firmware with latpanel flash)")
+    else:
+        image = "none (flash firmware with latpanel flash)"
+    return "\n".join([
+        f"bootloader on {port} (no application running)",
+        f"  protocol       {info.protocol_version}",
+        f"  board          {BOARDS.get(info.board_id, 'unknown')} ({info.board_id})",
+        f"  bootloader     {_version(info.firmware_version)}",
+        f"  installed      {image}",
+        f"  slot           {slot.slot_size} B in {slot.sector_count} sectors",
+        f"  max payload    {info.max_payload} B, write window {info.frame_buffers}",
+        f"  flags          {_bits(info.flags, INFO_FLAGS)}",
+    ])
+
+
 def _info(args) -> int:
-    info, stats = query(args.port, args.timeout, args.baud)
-    print(json.dumps(as_dict(info, stats), indent=2) if args.json else text(args.port, info, stats))
+    info, stats, slot = query(args.port, args.timeout, args.baud)
+    print(json.dumps(as_dict(info, stats, slot), indent=2) if args.json else text(args.port, info, stats, slot))
     return 0

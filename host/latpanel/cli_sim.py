@@ -12,11 +12,15 @@ def register(groups) -> None:
         description="Start the simulated panel for a layout (the real firmware core on a virtual board) "
                     "behind a pseudo-terminal. The pty's path is the first line on stdout; open it like a "
                     "serial port (e.g. latpanel info --port PATH). Runs until SIGINT or SIGTERM (or "
-                    "--duration), then writes the requested outputs. In-process, pyserial's URL "
-                    "sim://LAYOUT.json?baud=B&ber=P&drop=P&latency=S&seed=N does the same.")
+                    "--duration), then writes the requested outputs. With --flash-file the board has a bootloader "
+                    "whose logic (erase, write, verify, which image boots) runs on that file. In-process, "
+                    "pyserial's URL sim://LAYOUT.json?baud=B&ber=P&drop=P&latency=S&seed=N&flash=PATH does the same.")
     sim.add_argument("--layout", required=True, metavar="FILE", help="the panel's layout file (hw_layouts/*.json)")
     sim.add_argument("--board-layout", metavar="FILE",
                      help="the board's layout when it differs from the firmware's (default: the same file)")
+    sim.add_argument("--flash-file", metavar="PATH",
+                     help="keep the board's flash in PATH (created erased when missing: a board with a bootloader "
+                          "and no application); firmware updates then run on it (default: no bootloader)")
     link = sim.add_argument_group("link model")
     link.add_argument("--baud", type=number(int), default=0, metavar="B",
                       help="pace the link as an 8N1 UART at B baud, B/10 bytes per second (default 0: unpaced)")
@@ -69,6 +73,10 @@ def _sim(args) -> int:
         load_layout(args.board_layout)
     if args.snapshot_every and not args.snapshot:
         raise UserError("--snapshot-every needs --snapshot FILE.png (the numbered files go next to it)")
+    if args.flash_file:
+        from .sim.engine import check_flash_file
+
+        check_flash_file(args.flash_file)  # UserError (exit 2) before anything is built
 
     from .sim import output, pty
     from .sim.link import NS, LinkConfig
@@ -81,7 +89,7 @@ def _sim(args) -> int:
         pictures = output.Pictures(layout, args.scale, args.outlines, not args.no_modules, args.beside_source)
     try:
         runner = SimRunner(args.layout, config, board_layout_path=args.board_layout, speed=args.speed,
-                           tap_sent=1 if args.beside_source else False)
+                           tap_sent=1 if args.beside_source else False, flash_file=args.flash_file)
     except (OSError, RuntimeError) as exc:
         raise RuntimeFailure(f"cannot start the simulator: {exc}") from None
     recorder = video = None

@@ -24,7 +24,8 @@ HEADER = "<BH"  # type, seq
 MIN_PACKET = 3 + 4  # header + CRC-32
 
 # name: (type, direction, [(field, struct code)], trailing variable part or None)
-# Trailing parts: "bytes" (raw bytes to the end), "u16[]" (little-endian uint16 to the end).
+# Trailing parts: "bytes" (raw bytes to the end), "u16[]" (little-endian uint16 to the end),
+# "sectors[]" (SLOT: entries of offset u32, size u32, crc u32 to the end).
 MESSAGES = {
     "HELLO": (0x01, "host", [("host_version", "B")], None),
     "PING": (0x02, "host", [], "bytes"),
@@ -38,6 +39,14 @@ MESSAGES = {
     "SET_SCAN": (0x24, "host", [("bit_depth", "B"), ("dither", "B"), ("lsb_ns", "H"), ("blank_ns", "H")], None),
     "TEST_PATTERN": (0x25, "host", [("pattern", "B"), ("r", "B"), ("g", "B"), ("b", "B"),
                                     ("period_ms", "H"), ("cell", "I")], None),
+    "ENTER_BOOTLOADER": (0x30, "host", [("key", "I")], None),
+    "GET_SLOT": (0x31, "host", [("first", "H")], None),
+    "UPDATE_BEGIN": (0x32, "host", [], "bytes"),  # exactly the 36-byte .lpfw header
+    "FLASH_ERASE": (0x33, "host", [("offset", "I")], None),
+    "FLASH_WRITE": (0x34, "host", [("offset", "I"), ("data_crc", "I")], "bytes"),
+    "UPDATE_VERIFY": (0x35, "host", [], None),
+    "BOOT": (0x36, "host", [], None),
+    "RESET": (0x37, "host", [], None),
     "INFO": (0x81, "device", [("protocol_version", "B"), ("flags", "B"), ("board_id", "H"),
                               ("firmware_version", "I"), ("layout_id", "I"), ("cells_per_module", "I"),
                               ("module_count", "H"), ("max_payload", "H"), ("frame_buffers", "B"),
@@ -53,11 +62,20 @@ MESSAGES = {
                              ("frame_id", "H")], None),
     "CREDIT": (0x92, "device", [("last_seq", "H"), ("credits", "B"), ("shown_frame_id", "H"),
                                 ("shown_frame_crc", "I")], None),
+    "SLOT": (0xB1, "device", [("acked_seq", "H"), ("slot_size", "I"), ("image_state", "B"),
+                              ("image_version", "I"), ("image_layout_id", "I"), ("sector_count", "H"),
+                              ("first", "H")], "sectors[]"),
 }
 ERRORS = {"BAD_CRC": 1, "FRAMING": 2, "OVERSIZE": 3, "SHORT": 4, "UNKNOWN_TYPE": 5, "BAD_LENGTH": 6,
           "BAD_VALUE": 7, "UNSUPPORTED_FORMAT": 8, "BAD_OFFSET": 9, "NOT_READY": 10,
-          "FRAME_INCOMPLETE": 11, "FRAME_CRC": 12, "BAD_VERSION": 13}
+          "FRAME_INCOMPLETE": 11, "FRAME_CRC": 12, "BAD_VERSION": 13, "WRONG_BOARD": 14, "TOO_LARGE": 15,
+          "NO_UPDATE": 16, "FLASH_ERROR": 17, "VERIFY_FAILED": 18, "NO_IMAGE": 19, "WRONG_MODE": 20,
+          "CHUNK_CRC": 21}
 PIXEL_FORMATS = {"RGB888": 1, "RGB565": 2}
+# Firmware update (SPEC section 8)
+UPDATE = {"enter_bootloader_key": 0x544F4F42, "image_header_size": 36, "slot_sectors_per_reply": 83,
+          "image_state": {"NONE": 0, "VALID": 1, "INVALID": 2},
+          "info_flags": {"BOOTLOADER_PRESENT": 1, "IN_BOOTLOADER": 2}, "flash_write_overhead": 8}
 PATTERNS = {"OFF": 0, "SOLID": 1, "WALK": 2, "SCAN_LINES": 3, "MODULES": 4, "INDEX_GRADIENT": 5}
 
 
@@ -137,11 +155,22 @@ def payload_of(name: str, fields: dict) -> bytes:
         out += bytes.fromhex(fields["data"])
     elif tail == "u16[]":
         out += struct.pack(f"<{len(fields['values'])}H", *fields["values"])
+    elif tail == "sectors[]":
+        for sector in fields["sectors"]:
+            out += struct.pack("<III", sector["offset"], sector["size"], sector["crc"])
     return out
+
+
+def lpfw_header(board_id: int, layout_id: int, version: int, payload: bytes, load_address: int) -> bytes:
+    """The 36-byte .lpfw header (FIRMWARE_IMAGE.md), written here independently of the host code."""
+    head = struct.pack("<4sHHHHIIIII", b"LPFW", 1, 36, board_id, 0, layout_id, version, len(payload),
+                       zlib.crc32(payload), load_address)
+    return head + struct.pack("<I", zlib.crc32(head))
 
 
 def message_vectors() -> list[dict]:
     frame = bytes(range(1, 13))  # 4 RGB888 cells
+    chunk = bytes((i * 37) & 0xFF for i in range(64))  # a FLASH_WRITE chunk with zeros in it
     cases = [
         ("HELLO", 0, {"host_version": 1}),
         ("PING", 1, {"data": "0000deadbeef00"}),
@@ -173,6 +202,25 @@ def message_vectors() -> list[dict]:
         ("NAK", 5, {"acked_seq": 0, "acked_type": 0, "error": ERRORS["BAD_CRC"], "credits": 3,
                     "frame_id": 0xFFFF}),
         ("CREDIT", 6, {"last_seq": 6, "credits": 3, "shown_frame_id": 7, "shown_frame_crc": zlib.crc32(frame)}),
+        ("ENTER_BOOTLOADER", 20, {"key": UPDATE["enter_bootloader_key"]}),
+        ("GET_SLOT", 21, {"first": 0}),
+        ("UPDATE_BEGIN", 22, {"data": lpfw_header(2, 0x0E9EF8AC, 0x000200, chunk, 0x08008000).hex()}),
+        ("FLASH_ERASE", 23, {"offset": 0x4000}),
+        ("FLASH_WRITE", 24, {"offset": 0x4000, "data_crc": zlib.crc32(chunk), "data": chunk.hex()}),
+        ("UPDATE_VERIFY", 25, {}),
+        ("BOOT", 26, {}),
+        ("RESET", 27, {}),
+        ("INFO", 7, {"protocol_version": 1, "flags": 3, "board_id": 2, "firmware_version": 0x000100,
+                     "layout_id": 0, "cells_per_module": 0, "module_count": 0, "max_payload": 1032,
+                     "frame_buffers": 4, "pixel_formats": 0, "max_bit_depth": 0, "channels": 0}),
+        ("SLOT", 8, {"acked_seq": 21, "slot_size": 0xF8000, "image_state": 1, "image_version": 0x000100,
+                     "image_layout_id": 0x0E9EF8AC, "sector_count": 10, "first": 0,
+                     "sectors": [{"offset": 0, "size": 0x4000, "crc": 0xAB54D286},
+                                 {"offset": 0x4000, "size": 0x4000, "crc": 0x12345678}]}),
+        ("SLOT", 9, {"acked_seq": 22, "slot_size": 0xF8000, "image_state": 0, "image_version": 0,
+                     "image_layout_id": 0, "sector_count": 10, "first": 10, "sectors": []}),
+        ("NAK", 10, {"acked_seq": 22, "acked_type": 0x32, "error": ERRORS["WRONG_BOARD"], "credits": 0,
+                     "frame_id": 0xFFFF}),
         # sequence numbers wrap at 65536; payload bytes 0x00 and runs of 254+ non-zero bytes
         ("PING", 0xFFFF, {"data": "00" * 3 + "ab" * 300}),
     ]
@@ -326,8 +374,8 @@ def document() -> dict[str, dict]:
     constants = {"protocol_version": PROTOCOL_VERSION, "header": "type u8, seq u16 LE",
                  "min_packet": MIN_PACKET,
                  "types": {name: t for name, (t, _, _, _) in MESSAGES.items()},
-                 "errors": ERRORS, "pixel_formats": PIXEL_FORMATS, "patterns": PATTERNS,
-                 "reserved_update_types": {"host": [0x30, 0x3F], "device": [0xB0, 0xBF]}}
+                 "errors": ERRORS, "pixel_formats": PIXEL_FORMATS, "patterns": PATTERNS, "update": UPDATE,
+                 "reserved_update_types": {"host": [0x38, 0x3F], "device": [0xB2, 0xBF]}}
     return {"constants.json": constants, "messages.json": {"messages": message_vectors()},
             "streams.json": {"streams": stream_vectors()}, "hid.json": {"reports": hid_vectors(), "report_streams": hid_stream_vectors()}}
 

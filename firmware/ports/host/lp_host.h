@@ -36,19 +36,43 @@ void lp_host_clock_monotonic(void);
 void lp_host_clock_set_us(uint32_t us);
 void lp_host_clock_advance_us(uint32_t us);
 
-/* ---- flash (issue 7 will use it) ---- */
+/* ---- flash: the STM32F4's sectors 1-11 (protocol/SPEC.md section 8), record sector first ---- */
 
-#define LP_HOST_FLASH_SIZE (256u * 1024u)
-/* Keeps the flash in a file (created erased when missing or short); NULL: in RAM (the default).
- * Returns 0, or -1 when the file cannot be opened. */
+#define LP_HOST_FLASH_SIZE (1008u * 1024u)
+#define LP_HOST_FLASH_SECTORS 11u
+/* Keeps the flash in a file (created erased when missing or short; a longer file is refused);
+ * NULL: in RAM (the default), erased. A flash file is what makes the host port a board with a
+ * bootloader (lp_port_has_bootloader). Returns 0, or -1 when the file cannot be used. */
 int lp_host_flash_file(const char *path);
+/* Erases the in-RAM flash (with no file attached): a fresh board for tests. */
+void lp_host_flash_clear(void);
 
-/* ---- reset, watchdog ---- */
+/* ---- reset, bootloader hand-over, watchdog ---- */
 
-/* lp_port_reset calls fn (e.g. main re-initialises the core once the poll returned); without
- * one it is only counted. */
+/* lp_port_reset (and lp_port_reset_to_bootloader) call fn (e.g. the boot ROM re-decides once the
+ * poll returned); without one they are only counted. */
 void lp_host_on_reset(void (*fn)(void));
 unsigned lp_host_reset_count(void);
 unsigned lp_host_watchdog_kicks(void);
+/* lp_port_start_application leaves this request (taken once) for the boot ROM to act on. */
+bool lp_host_take_start_request(void);
+/* Overrides lp_port_has_bootloader (tests of the application without a flash file):
+ * -1 back to the default (true when a flash file is attached), 0 false, 1 true. */
+void lp_host_set_has_bootloader(int value);
+
+/* ---- boot ROM: what the STM32F4's sector-0 bootloader does at reset (lp_host_boot.c) ---- */
+
+/* Power on: a pending ENTER_BOOTLOADER request is lost (as the RAM word on a board), then the
+ * reset decision: with a bootloader (lp_port_has_bootloader) lp_boot_should_start_application
+ * chooses between the application (lp_core_init) and the bootloader (lp_boot_init); without one
+ * the application runs, as before issue 7. Takes over the lp_host_on_reset hook. */
+void lp_host_boot_power_on(void);
+/* One main-loop turn of whichever program runs (lp_core_poll or lp_boot_poll). A reset asked for
+ * during it (RESET, ENTER_BOOTLOADER) re-runs the decision, a start request (BOOT) starts the
+ * application. Returns true when the program was restarted in this call: the caller resets what
+ * an MCU reset resets (lp_host_drive_cut, the board's picture). */
+bool lp_host_boot_poll(void);
+/* True while the bootloader runs (then nobody may call lp_core_scan_step: there is no scan). */
+bool lp_host_boot_in_bootloader(void);
 
 #endif /* LP_HOST_H */

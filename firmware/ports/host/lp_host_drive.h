@@ -43,6 +43,10 @@ void lp_host_drive_set_strict(bool strict);
 
 uint64_t lp_host_drive_now_ns(void);
 void lp_host_drive_advance(uint64_t ns);
+/* An MCU reset: the scan timer and the shift stop at once and output enable is released (dark),
+ * so a pulse in progress ends now; the clock, address and counts are kept (the board's time goes
+ * on, unlike lp_host_drive_reset's power-on). */
+void lp_host_drive_cut(void);
 /* Moves the clock to the end of the running slot (no-op when none): the scan timer interrupt. */
 void lp_host_drive_wait_idle(void);
 /* True while the output is lit (inside a pulse's on-time). */

@@ -38,6 +38,19 @@ void lp_host_drive_set_sink(const lp_host_drive_sink *sink) { d.sink = sink; }
 void lp_host_drive_set_strict(bool strict) { d.strict = strict; }
 uint64_t lp_host_drive_now_ns(void) { return d.now; }
 void lp_host_drive_advance(uint64_t ns) { d.now += ns; }
+
+void lp_host_drive_cut(void)
+{
+    if (d.lit_until > d.now) {
+        d.lit_until = d.now;
+    }
+    if (d.busy_until > d.now) {
+        d.busy_until = d.now;
+    }
+    if (d.shift_until > d.now) {
+        d.shift_until = d.now;
+    }
+}
 bool lp_host_drive_lit(void) { return d.now < d.lit_until; }
 uint32_t lp_host_drive_address(void) { return d.address; }
 void lp_host_drive_get_counts(lp_host_drive_counts *out) { *out = d.counts; }

@@ -43,7 +43,9 @@ uint32_t lp_port_micros(void)
 }
 
 /* ---- flash: NOR semantics (erase sets 0xFF, a write only clears bits), so code written against
- * it behaves as on the STM32 ---- */
+ * it behaves as on the STM32; the same sector sizes as the STM32F4's sectors 1-11 ---- */
+
+static const uint32_t sector_kb[LP_HOST_FLASH_SECTORS] = {16, 16, 16, 64, 128, 128, 128, 128, 128, 128, 128};
 
 static uint8_t flash_ram[LP_HOST_FLASH_SIZE];
 static bool flash_ready;
@@ -57,6 +59,14 @@ static void flash_init(void)
     }
 }
 
+void lp_host_flash_clear(void)
+{
+    memset(flash_ram, 0xFF, sizeof flash_ram);
+    flash_ready = true;
+}
+
+/* Every change reaches the file (the kernel) before the call returns: a killed simulator process
+ * is a power cut, and what it leaves in the file is what a board would keep. */
 static int flash_sync(uint32_t offset, uint32_t len)
 {
     if (flash_fp == NULL) {
@@ -77,6 +87,7 @@ int lp_host_flash_file(const char *path)
         flash_fp = NULL;
     }
     if (path == NULL) {
+        memset(flash_ram, 0xFF, sizeof flash_ram); /* the RAM flash starts erased, not as the file's copy */
         return 0;
     }
     FILE *fp = fopen(path, "r+b");
@@ -88,16 +99,48 @@ int lp_host_flash_file(const char *path)
     }
     memset(flash_ram, 0xFF, sizeof flash_ram);
     size_t got = fread(flash_ram, 1, sizeof flash_ram, fp);
-    (void)got; /* a short file reads as erased past its end */
+    if (got == sizeof flash_ram && fgetc(fp) != EOF) {
+        fclose(fp); /* not a flash file of this board: refuse rather than truncate someone's file */
+        memset(flash_ram, 0xFF, sizeof flash_ram);
+        return -1;
+    }
     flash_fp = fp;
-    return flash_sync(0, LP_HOST_FLASH_SIZE);
+    if (got < sizeof flash_ram) { /* a short file reads as erased past its end: make it whole */
+        return flash_sync((uint32_t)got, (uint32_t)(LP_HOST_FLASH_SIZE - got));
+    }
+    return 0;
 }
 
 size_t lp_port_flash_size(void) { return LP_HOST_FLASH_SIZE; }
 
+bool lp_port_flash_sector(uint32_t index, uint32_t *offset, uint32_t *size)
+{
+    if (index >= LP_HOST_FLASH_SECTORS) {
+        return false;
+    }
+    uint32_t at = 0;
+    for (uint32_t i = 0; i < index; i++) {
+        at += sector_kb[i] * 1024u;
+    }
+    *offset = at;
+    *size = sector_kb[index] * 1024u;
+    return true;
+}
+
 static bool in_range(uint32_t offset, uint32_t len)
 {
     return offset <= LP_HOST_FLASH_SIZE && len <= LP_HOST_FLASH_SIZE - offset;
+}
+
+static bool on_boundary(uint32_t at)
+{
+    uint32_t off = 0, size = 0;
+    for (uint32_t i = 0; lp_port_flash_sector(i, &off, &size); i++) {
+        if (off == at) {
+            return true;
+        }
+    }
+    return at == LP_HOST_FLASH_SIZE;
 }
 
 int lp_port_flash_erase(uint32_t offset, uint32_t len)
@@ -105,6 +148,9 @@ int lp_port_flash_erase(uint32_t offset, uint32_t len)
     flash_init();
     if (!in_range(offset, len)) {
         return -1;
+    }
+    if (!on_boundary(offset) || !on_boundary(offset + len)) {
+        return -2; /* as the STM32F4 port: whole sectors only */
     }
     memset(flash_ram + offset, 0xFF, len);
     return flash_sync(offset, len);
@@ -134,10 +180,16 @@ int lp_port_flash_read(uint32_t offset, uint8_t *data, uint32_t len)
     return 0;
 }
 
-/* ---- reset, watchdog ---- */
+uint32_t lp_port_slot_address(void) { return 0; /* SPEC: the host port loads no address */ }
+
+/* ---- reset, bootloader hand-over, watchdog ---- */
 
 static void (*reset_fn)(void);
 static unsigned resets, kicks;
+/* The STM32F4 keeps the request in a RAM word that a reset keeps and a power cut loses: here it
+ * is process memory, which a killed simulator loses the same way. */
+static bool boot_request, start_request;
+static int has_bootloader_override = -1;
 
 void lp_host_on_reset(void (*fn)(void)) { reset_fn = fn; }
 unsigned lp_host_reset_count(void) { return resets; }
@@ -152,3 +204,32 @@ void lp_port_reset(void)
 }
 
 void lp_port_watchdog_kick(void) { kicks++; }
+
+void lp_host_set_has_bootloader(int value) { has_bootloader_override = value; }
+
+bool lp_port_has_bootloader(void)
+{
+    return has_bootloader_override >= 0 ? has_bootloader_override != 0 : flash_fp != NULL;
+}
+
+void lp_port_reset_to_bootloader(void)
+{
+    boot_request = true;
+    lp_port_reset();
+}
+
+bool lp_port_take_boot_request(void)
+{
+    bool was = boot_request;
+    boot_request = false;
+    return was;
+}
+
+void lp_port_start_application(void) { start_request = true; }
+
+bool lp_host_take_start_request(void)
+{
+    bool was = start_request;
+    start_request = false;
+    return was;
+}

@@ -5,6 +5,12 @@
  * passed, so refresh, CREDITs on frames reaching the LEDs and the blank timeout behave as on a
  * board, without the board.
  *
+ * It starts through the host port's boot ROM (lp_host_boot_*). --flash FILE attaches the flash
+ * file, which makes this a board with a bootloader: the bootloader logic (protocol/SPEC.md
+ * section 8: erase, write, verify, which image to boot) runs on the file, and the executable
+ * still runs its own built-in application when the file's image is bootable. Without --flash it
+ * is a board without a bootloader, as before.
+ *
  *   latpanel_fw_host [--pty] [--flash FILE]
  */
 #define _DEFAULT_SOURCE /* cfmakeraw */
@@ -28,9 +34,6 @@
  * (the clock then skips ahead rather than falling behind for ever). */
 #define MAX_STEPS_PER_TURN 20000
 #define MAX_LAG_NS 50000000ull /* 50 ms */
-
-static volatile int reset_requested;
-static void on_reset(void) { reset_requested = 1; }
 
 static uint64_t wall_ns(void)
 {
@@ -89,14 +92,14 @@ int main(int argc, char **argv)
         }
     }
     if (flash != NULL && lp_host_flash_file(flash) != 0) {
-        perror(flash);
+        fprintf(stderr, "%s: cannot use it as a flash file (unreadable, or larger than %u bytes)\n", flash,
+                LP_HOST_FLASH_SIZE);
         return 1;
     }
     lp_host_set_link(rx, tx);
-    lp_host_on_reset(on_reset);
     lp_host_drive_reset(48);
     lp_host_clock_virtual(0);
-    lp_core_init();
+    lp_host_boot_power_on();
     uint64_t start = wall_ns();
     while (!lp_host_link_eof()) {
         struct pollfd p = {.fd = rx, .events = POLLIN};
@@ -104,6 +107,9 @@ int main(int argc, char **argv)
         uint64_t target = wall_ns() - start;
         if (target > lp_host_drive_now_ns() + MAX_LAG_NS) {
             lp_host_drive_advance(target - lp_host_drive_now_ns() - MAX_LAG_NS);
+        }
+        if (lp_host_boot_in_bootloader() && target > lp_host_drive_now_ns()) {
+            lp_host_drive_advance(target - lp_host_drive_now_ns()); /* no scan timer runs */
         }
         for (int steps = 0; steps < MAX_STEPS_PER_TURN && lp_host_drive_now_ns() < target; steps++) {
             lp_host_drive_wait_idle(); /* the scan timer interrupt at the end of the slot */
@@ -113,10 +119,8 @@ int main(int argc, char **argv)
             }
         }
         lp_host_clock_set_us((uint32_t)(lp_host_drive_now_ns() / 1000u));
-        lp_core_poll();
-        if (reset_requested) {
-            reset_requested = 0;
-            lp_core_init();
+        if (lp_host_boot_poll()) {
+            lp_host_drive_cut(); /* the reset stopped the scan timer: the output is dark */
         }
     }
     return 0;

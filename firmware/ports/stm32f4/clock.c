@@ -61,9 +61,15 @@ static uint32_t measure_timer_hz(uint32_t core_hz)
     return hz > 900000000u && hz < 1100000000u ? 1000000000u : hz;
 }
 
+bool lp_stm32_emulated(void)
+{
+    /* HSI is on and ready out of reset and nothing in either program turns it off */
+    return (RCC->CR & (RCC_CR_HSION | RCC_CR_HSIRDY)) == 0;
+}
+
 void lp_stm32_clock_init(void)
 {
-    if ((RCC->CR & (RCC_CR_HSION | RCC_CR_HSIRDY)) == 0) {
+    if (lp_stm32_emulated()) {
         lp_stm32_clock.source = LP_CLOCK_EMULATED;
         lp_stm32_clock.sysclk_hz = 168000000u;
         lp_stm32_clock.pclk1_hz = 42000000u;

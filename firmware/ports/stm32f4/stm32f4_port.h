@@ -1,12 +1,18 @@
-/* Internal interface between the files of the STM32F4 port (not seen by the core). */
+/* Internal interface between the files of the STM32F4 port (not seen by the core).
+ *
+ * Two programs are linked from these files (README.md): the bootloader in sector 0
+ * (boot_main.c + clock, link, timebase, flash, system, runtime) and the application at 0x08008000
+ * (startup.c, main.c, drive.c + the same shared files). */
 #ifndef STM32F4_PORT_H
 #define STM32F4_PORT_H
 
 #include <stdbool.h>
 #include <stdint.h>
 
-/* What the clock tree came up as (clock.c). Every wait there is bounded: a missing crystal falls
- * back to the PLL from HSI, a PLL that does not lock to HSI at 16 MHz, and the board carries on. */
+/* ---- clock.c ---- */
+
+/* What the clock tree came up as. Every wait there is bounded: a missing crystal falls back to the
+ * PLL from HSI, a PLL that does not lock to HSI at 16 MHz, and the board carries on. */
 typedef enum {
     LP_CLOCK_PLL_HSE = 0, /* the goal: 168 MHz from the 8 MHz crystal */
     LP_CLOCK_PLL_HSI = 1, /* no crystal: 168 MHz from the 16 MHz RC oscillator (+-1 %) */
@@ -24,8 +30,19 @@ typedef struct {
 
 extern lp_stm32_clocks lp_stm32_clock;
 void lp_stm32_clock_init(void);
+/* True under QEMU 7.2 (RCC reads 0). Valid at any time, also before lp_stm32_clock_init: the
+ * bootloader decides before it touches the clock tree. */
+bool lp_stm32_emulated(void);
 
-/* Link counters (port.c): nothing is dropped silently; readable with a debugger. */
+/* ---- timebase.c: TIM2 at 1 MHz is lp_port_micros (after the clock) ---- */
+void lp_stm32_micros_init(void);
+
+/* ---- link.c: USART1 (after the clock and the timebase) ---- */
+void lp_stm32_link_init(void);
+/* Waits (bounded) until the last queued byte has left the wire, before a reset cuts it off. */
+void lp_stm32_link_drain(void);
+
+/* Link counters: nothing is dropped silently; readable with a debugger. */
 typedef struct {
     uint32_t rx_bytes;     /* bytes received into the ring */
     uint32_t rx_dropped;   /* bytes dropped because the ring was full */
@@ -35,16 +52,47 @@ typedef struct {
 } lp_stm32_link_counters;
 extern volatile lp_stm32_link_counters lp_stm32_link;
 
+/* ---- drive.c (application only): panel pins, SPI1, the TIM3/SysTick scan slots ---- */
+void lp_stm32_drive_init(void);
+void lp_stm32_scan_start(void); /* after lp_core_init */
+
+/* ---- runtime.c: memory set-up and fault handlers, shared by both programs ---- */
+void lp_stm32_init_memory(void); /* .data copied, .bss zeroed */
+void lp_stm32_default_handler(void);
+void lp_stm32_hard_fault_handler(void);
+
 typedef struct {
     uint32_t ipsr, cfsr, hfsr;
 } lp_stm32_fault_record;
 extern volatile lp_stm32_fault_record lp_stm32_last_fault;
 
-/* port.c: peripherals up (after the clock), the scan timer started (after lp_core_init). */
-void lp_stm32_board_init(void);
-void lp_stm32_scan_start(void);
+/* ---- system.c ---- */
+/* While held, lp_port_watchdog_kick does nothing (so does not start the IWDG): the bootloader's
+ * reset-path decision kicks through lp_image's CRC loop, and the application must not inherit a
+ * running watchdog from it. */
+void lp_stm32_watchdog_hold(bool hold);
 
-/* interrupt handlers (vector table in startup.c) */
+/* ---- what the two programs agree on (system.c, boot_main.c, the linker scripts) ---- */
+
+/* The bootloader's signature at a fixed address in sector 0 (LP_STM32_BOOT_SIGNATURE in
+ * stm32f4_memory.ld): how the application knows a bootloader is there to reset into. */
+typedef struct {
+    uint32_t magic;   /* LP_STM32_BOOT_MAGIC */
+    uint32_t version; /* LP_BOOT_VERSION of the bootloader that is installed */
+    uint32_t check;   /* ~magic: an erased (0xFF) or zeroed sector never passes */
+} lp_stm32_boot_signature;
+#define LP_STM32_BOOT_MAGIC 0x4C42504Cu /* "LPBL" */
+extern const lp_stm32_boot_signature lp_stm32_boot_signature_at; /* the address, from the linker */
+
+/* The boot request: two words in .noinit RAM (the same address in both programs) that a system
+ * reset keeps. Only this exact pair counts: a power-on leaves garbage there. */
+#define LP_STM32_BOOT_REQUEST 0x51455242u /* "BREQ" */
+extern volatile uint32_t lp_stm32_boot_request[2];
+
+/* The application's vector table, the first words of the slot (LP_STM32_APP_VECTORS). */
+extern const uint32_t lp_stm32_app_vectors[];
+
+/* interrupt handlers (the vector tables in startup.c and boot_main.c) */
 void lp_stm32_tim3_irq(void);
 void lp_stm32_usart1_irq(void);
 void lp_stm32_systick_irq(void);

@@ -36,6 +36,8 @@ typedef struct {
 #define RCC_APB1ENR_PWR (1u << 28)
 #define RCC_APB2ENR_USART1 (1u << 4)
 #define RCC_APB2ENR_SPI1 (1u << 12)
+/* values out of reset (RM0090 7.3): what the bootloader leaves behind for the application */
+#define RCC_PLLCFGR_RESET 0x24003010u
 
 typedef struct {
     REG CR, CSR;
@@ -50,6 +52,8 @@ typedef struct {
 #define FLASH_ACR_PRFTEN (1u << 8)
 #define FLASH_ACR_ICEN (1u << 9)
 #define FLASH_ACR_DCEN (1u << 10)
+#define FLASH_ACR_ICRST (1u << 11)
+#define FLASH_ACR_DCRST (1u << 12)
 #define FLASH_SR_EOP (1u << 0)
 #define FLASH_SR_ERRORS (0xF2u) /* OPERR, WRPERR, PGAERR, PGPERR, PGSERR */
 #define FLASH_SR_BSY (1u << 16)
@@ -119,6 +123,8 @@ typedef struct {
 typedef struct {
     REG CPUID, ICSR, VTOR, AIRCR, SCR, CCR;
 } scb_regs;
+#define SCB_ICSR_PENDSTCLR (1u << 25)
+#define SCB_ICSR_PENDSVCLR (1u << 27)
 #define SCB ((scb_regs *)0xE000ED00u)
 #define SCB_CPACR (*(REG *)0xE000ED88u)
 #define SCB_AIRCR_RESET (0x05FA0000u | (1u << 2)) /* VECTKEY | SYSRESETREQ */
@@ -131,6 +137,8 @@ typedef struct {
 #define SHPR3_SYSTICK (*(volatile uint8_t *)0xE000ED23u) /* SysTick priority */
 
 #define NVIC_ISER ((REG *)0xE000E100u)
+#define NVIC_ICER ((REG *)0xE000E180u)
+#define NVIC_WORDS 8u /* ISER/ICER/ICPR words: 240 lines, more than the 82 the F405/407 has */
 #define NVIC_ICPR ((REG *)0xE000E280u)
 #define NVIC_IPR ((volatile uint8_t *)0xE000E400u)
 
@@ -144,6 +152,19 @@ static inline void nvic_enable(unsigned irq, uint8_t priority)
     NVIC_IPR[irq] = priority;
     NVIC_ICPR[irq >> 5] = 1u << (irq & 31u);
     NVIC_ISER[irq >> 5] = 1u << (irq & 31u);
+}
+
+/* A pin's mode (MODER: 1 output, 2 alternate function) and, for mode 2, its function number. */
+#define GPIO_OUT 1u
+#define GPIO_AF 2u
+static inline void gpio_mode(gpio_regs *port, unsigned pin, unsigned mode, unsigned af)
+{
+    port->MODER = (port->MODER & ~(3u << (2 * pin))) | (mode << (2 * pin));
+    port->OSPEEDR |= 3u << (2 * pin); /* very high speed: clean edges on the chain */
+    if (mode == GPIO_AF) {
+        volatile uint32_t *afr = &port->AFR[pin >> 3];
+        *afr = (*afr & ~(0xFu << (4 * (pin & 7u)))) | (af << (4 * (pin & 7u)));
+    }
 }
 
 static inline uint32_t irq_save(void)

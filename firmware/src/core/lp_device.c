@@ -8,6 +8,7 @@
 #include "lp_decoder.h"
 #include "lp_display.h"
 #include "lp_frames.h"
+#include "lp_image.h"
 #include "lp_layout.h"
 #include "lp_packet.h"
 #include "lp_patterns.h"
@@ -45,6 +46,10 @@ typedef struct {
     uint8_t pattern_rgb[LP_FRAME_BYTES];
 
     uint8_t brightness; /* for STATS; lp_display_status does not carry it */
+
+    /* INFO.firmware_version: the record's when the slot held a valid image at init (we were
+     * booted from it), else the built-in one. Once at init: the slot's CRC takes milliseconds. */
+    uint32_t firmware_version;
 } lp_device;
 
 static lp_device dev;
@@ -186,9 +191,9 @@ static void on_hello(const lp_packet *pk, const lp_msg_hello *h)
     memset(&m, 0, sizeof m);
     m.type = LP_TYPE_INFO;
     m.info.protocol_version = LP_PROTOCOL_VERSION;
-    m.info.flags = LP_DEVICE_INFO_FLAGS;
+    m.info.flags = (uint8_t)(LP_DEVICE_INFO_FLAGS | (lp_port_has_bootloader() ? LP_INFO_FLAG_BOOTLOADER_PRESENT : 0u));
     m.info.board_id = lp_port_board_id();
-    m.info.firmware_version = LP_FIRMWARE_VERSION;
+    m.info.firmware_version = dev.firmware_version;
     m.info.layout_id = LP_LAYOUT_ID;
     m.info.cells_per_module = LP_CELLS_PER_MODULE;
     m.info.module_count = (uint16_t)LP_MODULE_COUNT;
@@ -283,10 +288,41 @@ static lp_error on_test_pattern(const lp_msg_test_pattern *p)
     return LP_OK;
 }
 
+/* The update messages the application serves (SPEC section 8); GET_SLOT to UPDATE_VERIFY are the
+ * bootloader's (handle() refuses them). */
+static void on_update(const lp_packet *pk, const lp_msg *m)
+{
+    switch (m->type) {
+    case LP_TYPE_ENTER_BOOTLOADER:
+        if (m->enter_bootloader.key != LP_UPDATE_ENTER_BOOTLOADER_KEY) {
+            nak(pk->seq, pk->type, LP_ERR_BAD_VALUE, NO_FRAME);
+        } else if (!lp_port_has_bootloader()) {
+            nak(pk->seq, pk->type, LP_ERR_WRONG_MODE, NO_FRAME);
+        } else {
+            /* The ACK is handed to the port before the reset; a port that queues transmit bytes
+             * drains them in lp_port_reset_to_bootloader, or the host never learns it worked. */
+            ack(pk, NO_FRAME);
+            lp_port_reset_to_bootloader();
+        }
+        return;
+    case LP_TYPE_BOOT: ack(pk, NO_FRAME); return; /* already running the application */
+    case LP_TYPE_RESET:
+        ack(pk, NO_FRAME);
+        lp_port_reset();
+        return;
+    default: assert(0 && "not an application update request"); return;
+    }
+}
+
 static void handle(const lp_packet *pk)
 {
     dev.stats.packets_handled++;
     dev.last_seq = pk->seq;
+    /* The bootloader's messages get WRONG_MODE whatever their length: the host learns where it is. */
+    if (pk->type >= LP_TYPE_GET_SLOT && pk->type <= LP_TYPE_UPDATE_VERIFY) {
+        nak(pk->seq, pk->type, LP_ERR_WRONG_MODE, NO_FRAME);
+        return;
+    }
     lp_msg m;
     /* Device-to-host types decode fine but are no request this device knows. */
     lp_error err = pk->type & 0x80u ? LP_ERR_UNKNOWN_TYPE : lp_msg_decode(pk->type, pk->payload, pk->payload_len, &m);
@@ -336,6 +372,9 @@ static void handle(const lp_packet *pk)
         break;
     }
     case LP_TYPE_TEST_PATTERN: err = on_test_pattern(&m.test_pattern); break;
+    case LP_TYPE_ENTER_BOOTLOADER:
+    case LP_TYPE_BOOT:
+    case LP_TYPE_RESET: on_update(pk, &m); return;
     default:
         /* lp_msg_decode knows exactly the types above below 0x80 (the reserved update range
          * included is refused by it as unknown). */
@@ -410,6 +449,9 @@ void lp_device_init(void)
     lp_display_status st;
     lp_display_get_status(&st);
     dev.shown_seen = st.frames_shown;
+    lp_image_header record;
+    dev.firmware_version = lp_image_slot_state(&record) == LP_IMAGE_VALID ? record.firmware_version
+                                                                          : LP_FIRMWARE_VERSION;
     /* Boot flush (SPEC 1): whatever a reset cut short on the wire ends here, not in our first reply. */
     static const uint8_t zero = 0;
     dev.tx_flush = lp_port_link_write(&zero, 1) != 1;

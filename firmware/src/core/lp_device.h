@@ -28,7 +28,8 @@ _Static_assert(LP_DEVICE_MAX_PAYLOAD >= 64u && LP_DEVICE_MAX_PAYLOAD <= 1024u,
 /* The deepest modulation SET_SCAN accepts (INFO max_bit_depth); the display may run lower. */
 #define LP_DEVICE_MAX_BIT_DEPTH 12u
 
-/* INFO flags (bootloader bits: issue 7). */
+/* INFO flags besides BOOTLOADER_PRESENT (set when lp_port_has_bootloader()): none, since the
+ * application is never the bootloader. */
 #define LP_DEVICE_INFO_FLAGS 0u
 
 /* frame_id of frames that are not the host's: test patterns and the dark frame after OFF. */
@@ -40,8 +41,8 @@ _Static_assert(LP_DEVICE_MAX_PAYLOAD >= 64u && LP_DEVICE_MAX_PAYLOAD <= 1024u,
 #define LP_STATS_FLAG_BLANKED 0x04u
 #define LP_STATS_FLAG_TEST_PATTERN 0x08u
 
-/* Resets all protocol state and writes the boot flush 0x00. The display is initialised first
- * (lp_core_init does both). */
+/* Resets all protocol state, reads the installed image's record for INFO.firmware_version and
+ * writes the boot flush 0x00. The display is initialised first (lp_core_init does both). */
 void lp_device_init(void);
 
 /* Feeds received link bytes; complete packets are handled and answered at once. */

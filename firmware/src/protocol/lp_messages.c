@@ -13,7 +13,8 @@ typedef struct {
     uint8_t size;    /* bytes on the wire = sizeof the member (uint8/16/32_t), so they cannot disagree */
 } lp_field;
 
-enum { TAIL_NONE, TAIL_BYTES, TAIL_U16 };
+/* A tail is a run of equal elements: its value is the element's size in bytes (0: no tail). */
+enum { TAIL_NONE = 0, TAIL_BYTES = 1, TAIL_U16 = 2, TAIL_SECTORS = LP_UPDATE_SLOT_SECTOR_SIZE };
 
 typedef struct {
     uint8_t type;
@@ -62,6 +63,14 @@ static const lp_field nak[] = {F(nak, acked_seq), F(nak, acked_type), F(nak, err
 static const lp_field credit[] = {F(credit, last_seq), F(credit, credits), F(credit, shown_frame_id),
                                   F(credit, shown_frame_crc)};
 
+static const lp_field enter_bootloader[] = {F(enter_bootloader, key)};
+static const lp_field get_slot[] = {F(get_slot, first)};
+static const lp_field flash_erase[] = {F(flash_erase, offset)};
+static const lp_field flash_write[] = {F(flash_write, offset), F(flash_write, data_crc)};
+static const lp_field slot[] = {F(slot, acked_seq), F(slot, slot_size), F(slot, image_state),
+                                F(slot, image_version), F(slot, image_layout_id), F(slot, sector_count),
+                                F(slot, first)};
+
 static const lp_layout layouts[] = {
     {FIXED(LP_TYPE_HELLO, 1, hello)},
     {LP_TYPE_PING, TAIL_BYTES, 0, 0, NULL, (uint16_t)offsetof(lp_msg, ping.data),
@@ -82,6 +91,16 @@ static const lp_layout layouts[] = {
     {FIXED(LP_TYPE_ACK, 6, ack)},
     {FIXED(LP_TYPE_NAK, 7, nak)},
     {FIXED(LP_TYPE_CREDIT, 9, credit)},
+    {FIXED(LP_TYPE_ENTER_BOOTLOADER, 4, enter_bootloader)},
+    {FIXED(LP_TYPE_GET_SLOT, 2, get_slot)},
+    {LP_TYPE_UPDATE_BEGIN, TAIL_BYTES, 0, 0, NULL, (uint16_t)offsetof(lp_msg, update_begin.data),
+     (uint16_t)offsetof(lp_msg, update_begin.data_len)},
+    {FIXED(LP_TYPE_FLASH_ERASE, 4, flash_erase)},
+    {TAILED(LP_TYPE_FLASH_WRITE, TAIL_BYTES, 8, flash_write, flash_write, data, data_len)},
+    {LP_TYPE_UPDATE_VERIFY, TAIL_NONE, 0, 0, NULL, 0, 0},
+    {LP_TYPE_BOOT, TAIL_NONE, 0, 0, NULL, 0, 0},
+    {LP_TYPE_RESET, TAIL_NONE, 0, 0, NULL, 0, 0},
+    {TAILED(LP_TYPE_SLOT, TAIL_SECTORS, 19, slot, slot, sectors, sectors_count)},
 };
 
 static const lp_layout *find(uint8_t type)
@@ -160,7 +179,7 @@ static size_t tail_count(const lp_msg *msg, const lp_layout *l)
     return *(const size_t *)(const void *)((const unsigned char *)msg + l->tail_len);
 }
 
-/* Tail size in bytes, or 0 with *ok = 0 when values_count * 2 overflows. */
+/* Tail size in bytes, or 0 with *ok = 0 when count * element size overflows. */
 static size_t tail_bytes(const lp_msg *msg, const lp_layout *l, int *ok)
 {
     *ok = 1;
@@ -168,13 +187,11 @@ static size_t tail_bytes(const lp_msg *msg, const lp_layout *l, int *ok)
         return 0;
     }
     size_t n = tail_count(msg, l);
-    if (l->tail == TAIL_U16) {
-        if (n > SIZE_MAX / 2) {
-            *ok = 0;
-            return 0;
-        }
-        n *= 2;
+    if (n > SIZE_MAX / l->tail) {
+        *ok = 0;
+        return 0;
     }
+    n *= l->tail;
     if (n > SIZE_MAX - l->fixed_len) {
         *ok = 0;
         return 0;
@@ -194,7 +211,7 @@ lp_error lp_msg_decode(uint8_t type, const uint8_t *payload, size_t len, lp_msg 
         return LP_ERR_BAD_LENGTH;
     }
     size_t rest = len - l->fixed_len;
-    if (l->tail == TAIL_U16 && rest % 2 != 0) {
+    if (l->tail != TAIL_NONE && rest % l->tail != 0) {
         return LP_ERR_BAD_LENGTH;
     }
     msg->type = type;
@@ -206,7 +223,7 @@ lp_error lp_msg_decode(uint8_t type, const uint8_t *payload, size_t len, lp_msg 
     assert(p == payload + l->fixed_len); /* the table's fixed_len is the sum of its fields */
     if (l->tail != TAIL_NONE) {
         *tail_ptr(msg, l) = rest > 0 ? p : NULL;
-        *tail_len(msg, l) = l->tail == TAIL_U16 ? rest / 2 : rest;
+        *tail_len(msg, l) = rest / l->tail;
     }
     return LP_OK;
 }
@@ -286,4 +303,21 @@ uint16_t lp_msg_lut_value(const lp_msg_set_lut *m, size_t i)
 {
     assert(i < m->values_count);
     return (uint16_t)(m->values[2 * i] | m->values[2 * i + 1] << 8);
+}
+
+lp_slot_sector lp_msg_slot_sector(const lp_msg_slot *m, size_t i)
+{
+    assert(i < m->sectors_count);
+    const uint8_t *p = m->sectors + i * LP_UPDATE_SLOT_SECTOR_SIZE;
+    lp_slot_sector s = {get_le(p, 4), get_le(p + 4, 4), get_le(p + 8, 4)};
+    return s;
+}
+
+void lp_msg_slot_put_sector(uint8_t *raw, size_t i, const lp_slot_sector *sector)
+{
+    assert(raw != NULL && sector != NULL);
+    uint8_t *p = raw + i * LP_UPDATE_SLOT_SECTOR_SIZE;
+    put_le(p, sector->offset, 4);
+    put_le(p + 4, sector->size, 4);
+    put_le(p + 8, sector->crc, 4);
 }

@@ -4,14 +4,16 @@
  * Variable tails are zero-copy: after lp_msg_decode they point into the payload that was decoded
  * (so they live as long as it does; for a packet from lp_decoder, until the next push), and
  * lp_msg_encode reads them from wherever the caller keeps them (e.g. the frame buffer).
- *   bytes  -> const uint8_t *data;   size_t data_len;      (PING, PONG, FRAME_DATA)
+ *   bytes  -> const uint8_t *data;   size_t data_len;      (also UPDATE_BEGIN, FLASH_WRITE)
  *   u16[]  -> const uint8_t *values; size_t values_count;  (SET_LUT: raw LE pairs, since the
  *             wire bytes are neither aligned nor host-order; read them with lp_msg_lut_value)
+ *   sectors[] -> const uint8_t *sectors; size_t sectors_count; (SLOT: raw 12-byte entries, read
+ *             with lp_msg_slot_sector, written with lp_msg_slot_put_sector)
  * An empty tail decodes as NULL with length 0.
  *
  * Decoding checks structure only (type known, length fits the layout). Values (format, pattern,
- * FRAME_DATA tail length against format and offset, version) are the application's to judge,
- * because the right NAK code depends on device state. */
+ * FRAME_DATA tail length against format and offset, version, UPDATE_BEGIN's 36-byte header) are
+ * the application's to judge, because the right NAK code depends on device state. */
 #ifndef LP_MESSAGES_H
 #define LP_MESSAGES_H
 
@@ -91,6 +93,26 @@ typedef struct {
 } lp_msg_nak;
 typedef struct { uint16_t last_seq; uint8_t credits; uint16_t shown_frame_id; uint32_t shown_frame_crc; } lp_msg_credit;
 
+/* Firmware update (SPEC section 8). UPDATE_VERIFY, BOOT and RESET have no fields. */
+typedef struct { uint32_t key; } lp_msg_enter_bootloader;
+typedef struct { uint16_t first; } lp_msg_get_slot;
+typedef struct { const uint8_t *data; size_t data_len; } lp_msg_update_begin; /* the .lpfw header */
+typedef struct { uint32_t offset; } lp_msg_flash_erase;
+typedef struct { uint32_t offset; uint32_t data_crc; const uint8_t *data; size_t data_len; } lp_msg_flash_write;
+typedef struct {
+    uint16_t acked_seq;
+    uint32_t slot_size;
+    uint8_t image_state;
+    uint32_t image_version;
+    uint32_t image_layout_id;
+    uint16_t sector_count;
+    uint16_t first;
+    const uint8_t *sectors; /* sectors_count entries of LP_UPDATE_SLOT_SECTOR_SIZE bytes */
+    size_t sectors_count;
+} lp_msg_slot;
+/* One SLOT entry. */
+typedef struct { uint32_t offset; uint32_t size; uint32_t crc; } lp_slot_sector;
+
 /* A message: type selects the union member (lowercase message name). */
 typedef struct {
     uint8_t type;
@@ -111,6 +133,12 @@ typedef struct {
         lp_msg_ack ack;
         lp_msg_nak nak;
         lp_msg_credit credit;
+        lp_msg_enter_bootloader enter_bootloader;
+        lp_msg_get_slot get_slot;
+        lp_msg_update_begin update_begin;
+        lp_msg_flash_erase flash_erase;
+        lp_msg_flash_write flash_write;
+        lp_msg_slot slot;
     };
 } lp_msg;
 
@@ -119,7 +147,8 @@ typedef struct {
 
 /* Decodes a payload of the given type into msg (zeroed first). Returns LP_OK,
  * LP_ERR_UNKNOWN_TYPE (including the reserved update ranges), or LP_ERR_BAD_LENGTH (shorter than
- * the fixed fields, longer for a message without tail, odd SET_LUT tail). */
+ * the fixed fields, longer for a message without tail, odd SET_LUT tail, SLOT tail not whole
+ * entries). */
 lp_error lp_msg_decode(uint8_t type, const uint8_t *payload, size_t len, lp_msg *msg);
 
 /* Encodes msg's payload into out. Returns the payload length, which is 0 for GET_STATS and empty
@@ -139,5 +168,11 @@ int lp_msg_fixed_len(uint8_t type);
 
 /* Value i (< values_count) of a SET_LUT message. */
 uint16_t lp_msg_lut_value(const lp_msg_set_lut *m, size_t i);
+
+/* Entry i (< sectors_count) of a SLOT message. */
+lp_slot_sector lp_msg_slot_sector(const lp_msg_slot *m, size_t i);
+/* Writes entry i into raw (at least (i + 1) * LP_UPDATE_SLOT_SECTOR_SIZE bytes): how a device
+ * builds the sectors tail that lp_msg_slot.sectors then points to. */
+void lp_msg_slot_put_sector(uint8_t *raw, size_t i, const lp_slot_sector *sector);
 
 #endif /* LP_MESSAGES_H */

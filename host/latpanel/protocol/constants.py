@@ -2,15 +2,21 @@
 protocol/vectors/constants.json (which protocol/vectors/generate.py writes from the spec)."""
 from __future__ import annotations
 
-from enum import IntEnum
+from enum import IntEnum, IntFlag
 
 PROTOCOL_VERSION = 1
 HEADER_SIZE = 3  # type u8, seq u16 little-endian
 CRC_SIZE = 4  # zlib.crc32 of header + payload, little-endian u32
 MIN_PACKET = HEADER_SIZE + CRC_SIZE
 DELIMITER = b"\x00"
-# Message types kept free for firmware-update messages, inclusive ranges.
-RESERVED_UPDATE_TYPES = {"host": (0x30, 0x3F), "device": (0xB0, 0xBF)}
+# Message types still free in the firmware-update ranges (SPEC section 8), inclusive.
+RESERVED_UPDATE_TYPES = {"host": (0x38, 0x3F), "device": (0xB2, 0xBF)}
+
+# Firmware update (SPEC section 8)
+ENTER_BOOTLOADER_KEY = 0x544F4F42  # the bytes "BOOT": a stray 0x30 from another tool does nothing
+IMAGE_HEADER_SIZE = 36  # UPDATE_BEGIN carries the .lpfw header byte for byte
+SLOT_SECTORS_PER_REPLY = 83  # SLOT entries that fit 1024 payload bytes after its 19 fixed bytes
+FLASH_WRITE_OVERHEAD = 8  # offset u32 + data_crc u32 in front of FLASH_WRITE's data
 
 
 class MsgType(IntEnum):
@@ -25,12 +31,21 @@ class MsgType(IntEnum):
     SET_BLANK_TIMEOUT = 0x23
     SET_SCAN = 0x24
     TEST_PATTERN = 0x25
+    ENTER_BOOTLOADER = 0x30
+    GET_SLOT = 0x31
+    UPDATE_BEGIN = 0x32
+    FLASH_ERASE = 0x33
+    FLASH_WRITE = 0x34
+    UPDATE_VERIFY = 0x35
+    BOOT = 0x36
+    RESET = 0x37
     INFO = 0x81
     PONG = 0x82
     STATS = 0x83
     ACK = 0x90
     NAK = 0x91
     CREDIT = 0x92
+    SLOT = 0xB1
 
 
 class ErrorCode(IntEnum):
@@ -47,6 +62,27 @@ class ErrorCode(IntEnum):
     FRAME_INCOMPLETE = 11
     FRAME_CRC = 12
     BAD_VERSION = 13
+    WRONG_BOARD = 14
+    TOO_LARGE = 15
+    NO_UPDATE = 16
+    FLASH_ERROR = 17
+    VERIFY_FAILED = 18
+    NO_IMAGE = 19
+    WRONG_MODE = 20
+    CHUNK_CRC = 21
+
+
+class InfoFlag(IntFlag):
+    BOOTLOADER_PRESENT = 1 << 0
+    IN_BOOTLOADER = 1 << 1
+
+
+class ImageState(IntEnum):
+    """SLOT.image_state: what the record sector says about the slot."""
+
+    NONE = 0
+    VALID = 1
+    INVALID = 2
 
 
 class PixelFormat(IntEnum):

@@ -1,9 +1,10 @@
 """One frozen dataclass per message, field names exactly as in the spec's MESSAGES table.
 
 Fixed fields are packed little-endian without padding; a message may end in a tail that runs to
-the end of the payload: `data: bytes` (PING, PONG, FRAME_DATA) or `values: tuple[int, ...]` of
-little-endian u16 (SET_LUT). Field values are range-checked when a message is made, so a message
-that exists can always be encoded.
+the end of the payload: `data: bytes` (PING, PONG, FRAME_DATA, FLASH_WRITE; UPDATE_BEGIN's is exactly
+the 36 header bytes), `values: tuple[int, ...]` of little-endian u16 (SET_LUT) or
+`sectors: tuple[Sector, ...]` of 12-byte entries (SLOT). Field values are range-checked when a
+message is made, so a message that exists can always be encoded.
 
     encode(msg) -> payload bytes       decode(type, payload) -> message
     wire(msg, seq) -> wire bytes       decode_packet(packet) -> message
@@ -14,26 +15,47 @@ import struct
 from dataclasses import dataclass, fields
 from typing import ClassVar, Union
 
-from .constants import ErrorCode, MsgType
+from .constants import ENTER_BOOTLOADER_KEY, IMAGE_HEADER_SIZE, ErrorCode, MsgType
 from .errors import ProtocolError
 from .framing import Packet, encode_packet
 
 _MAX = {"B": 0xFF, "H": 0xFFFF, "I": 0xFFFFFFFF}
 _BY_TYPE: dict[int, type] = {}
+_TAIL_FIELD = {"bytes": "data", "u16[]": "values", "sectors": "sectors"}
 
 
-def _message(msg_type: MsgType, layout: str, tail: str | None = None):
-    """Register a message class: its type, the struct codes of its fixed fields, its tail."""
+@dataclass(frozen=True)
+class Sector:
+    """One SLOT entry: an erase sector of the application slot and the CRC-32 of what it holds."""
+
+    offset: int
+    size: int
+    crc: int
+
+    STRUCT: ClassVar[struct.Struct] = struct.Struct("<III")
+
+    def __post_init__(self) -> None:
+        for name in ("offset", "size", "crc"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value <= 0xFFFFFFFF:
+                raise ProtocolError(ErrorCode.BAD_VALUE, f"Sector.{name} = {value!r} is not a u32")
+
+
+def _message(msg_type: MsgType, layout: str, tail: str | None = None, tail_size: int | None = None):
+    """Register a message class: its type, the struct codes of its fixed fields, its tail (and
+    the tail's exact byte length when it has one)."""
 
     def register(cls):
         names = [f.name for f in fields(cls)]
         fixed = names[:-1] if tail else names
         assert len(fixed) == len(layout), cls
-        assert tail is None or names[-1] == {"bytes": "data", "u16[]": "values"}[tail], cls
+        assert tail is None or names[-1] == _TAIL_FIELD[tail], cls
+        assert tail_size is None or tail == "bytes", cls
         cls.TYPE = msg_type
         cls._STRUCT = struct.Struct("<" + layout)
         cls._FIXED = tuple(zip(fixed, layout))
         cls._TAIL = tail
+        cls._TAIL_SIZE = tail_size
         _BY_TYPE[msg_type] = cls
         return cls
 
@@ -45,6 +67,7 @@ class _Base:
     _STRUCT: ClassVar[struct.Struct]
     _FIXED: ClassVar[tuple[tuple[str, str], ...]]
     _TAIL: ClassVar[str | None]
+    _TAIL_SIZE: ClassVar[int | None]
 
     def __post_init__(self) -> None:
         for name, code in self._FIXED:
@@ -57,11 +80,27 @@ class _Base:
                 raise ProtocolError(ErrorCode.BAD_VALUE, f"{self.TYPE.name}.data must be bytes")
             if type(self.data) is not bytes:
                 object.__setattr__(self, "data", bytes(self.data))
+            if self._TAIL_SIZE is not None and len(self.data) != self._TAIL_SIZE:
+                raise ProtocolError(ErrorCode.BAD_VALUE,
+                                    f"{self.TYPE.name}.data is {len(self.data)} bytes, not {self._TAIL_SIZE}")
         elif self._TAIL == "u16[]":
             values = tuple(self.values)
             if not all(isinstance(v, int) and 0 <= v <= 0xFFFF for v in values):
                 raise ProtocolError(ErrorCode.BAD_VALUE, f"{self.TYPE.name}.values must all be u16")
             object.__setattr__(self, "values", values)
+        elif self._TAIL == "sectors":
+            object.__setattr__(self, "sectors", tuple(_sector(e, self.TYPE.name) for e in self.sectors))
+
+
+def _sector(entry, where: str) -> Sector:
+    """A Sector from a Sector, an (offset, size, crc) triple or a {"offset", "size", "crc"} dict
+    (the form the vectors use)."""
+    if isinstance(entry, Sector):
+        return entry
+    try:
+        return Sector(**entry) if isinstance(entry, dict) else Sector(*entry)
+    except TypeError:
+        raise ProtocolError(ErrorCode.BAD_VALUE, f"{where}.sectors: {entry!r} is not a sector entry") from None
 
 
 def _bits(code: str) -> int:
@@ -153,6 +192,58 @@ class TestPattern(_Base):
     cell: int
 
 
+# host -> device: firmware update (SPEC section 8)
+
+@_message(MsgType.ENTER_BOOTLOADER, "I")
+@dataclass(frozen=True)
+class EnterBootloader(_Base):
+    key: int = ENTER_BOOTLOADER_KEY
+
+
+@_message(MsgType.GET_SLOT, "H")
+@dataclass(frozen=True)
+class GetSlot(_Base):
+    first: int = 0
+
+
+@_message(MsgType.UPDATE_BEGIN, "", "bytes", IMAGE_HEADER_SIZE)
+@dataclass(frozen=True)
+class UpdateBegin(_Base):
+    data: bytes  # the image's .lpfw header, byte for byte
+
+
+@_message(MsgType.FLASH_ERASE, "I")
+@dataclass(frozen=True)
+class FlashErase(_Base):
+    offset: int
+
+
+@_message(MsgType.FLASH_WRITE, "II", "bytes")
+@dataclass(frozen=True)
+class FlashWrite(_Base):
+    offset: int
+    data_crc: int
+    data: bytes
+
+
+@_message(MsgType.UPDATE_VERIFY, "")
+@dataclass(frozen=True)
+class UpdateVerify(_Base):
+    pass
+
+
+@_message(MsgType.BOOT, "")
+@dataclass(frozen=True)
+class Boot(_Base):
+    pass
+
+
+@_message(MsgType.RESET, "")
+@dataclass(frozen=True)
+class Reset(_Base):
+    pass
+
+
 # device -> host
 
 @_message(MsgType.INFO, "BBHIIIHHBBBB")
@@ -226,8 +317,22 @@ class Credit(_Base):
     shown_frame_crc: int
 
 
+@_message(MsgType.SLOT, "HIBIIHH", "sectors")
+@dataclass(frozen=True)
+class Slot(_Base):
+    acked_seq: int
+    slot_size: int
+    image_state: int
+    image_version: int
+    image_layout_id: int
+    sector_count: int
+    first: int
+    sectors: tuple[Sector, ...] = ()
+
+
 Message = Union[Hello, Ping, GetStats, FrameData, Present, SetBrightness, SetLut, SetPowerLimit,
-                SetBlankTimeout, SetScan, TestPattern, Info, Pong, Stats, Ack, Nak, Credit]
+                SetBlankTimeout, SetScan, TestPattern, EnterBootloader, GetSlot, UpdateBegin, FlashErase,
+                FlashWrite, UpdateVerify, Boot, Reset, Info, Pong, Stats, Ack, Nak, Credit, Slot]
 MESSAGE_CLASSES: dict[MsgType, type] = {MsgType(t): cls for t, cls in _BY_TYPE.items()}
 assert set(MESSAGE_CLASSES) == set(MsgType)
 
@@ -239,6 +344,8 @@ def encode(msg: Message) -> bytes:
         return head + msg.data
     if msg._TAIL == "u16[]":
         return head + struct.pack(f"<{len(msg.values)}H", *msg.values)
+    if msg._TAIL == "sectors":
+        return head + b"".join(Sector.STRUCT.pack(s.offset, s.size, s.crc) for s in msg.sectors)
     return head
 
 
@@ -254,9 +361,18 @@ def decode(type_: int, payload: bytes) -> Message:
         raise ProtocolError(ErrorCode.BAD_LENGTH, f"{name} payload is {n} bytes, not {size}")
     if n < size:
         raise ProtocolError(ErrorCode.BAD_LENGTH, f"{name} payload is {n} bytes, less than {size}")
+    if cls._TAIL_SIZE is not None and n != size + cls._TAIL_SIZE:
+        raise ProtocolError(ErrorCode.BAD_LENGTH, f"{name} payload is {n} bytes, not {size + cls._TAIL_SIZE}")
     head = cls._STRUCT.unpack_from(payload)
     if cls._TAIL == "bytes":
         return cls(*head, bytes(payload[size:]))
+    if cls._TAIL == "sectors":
+        entry = Sector.STRUCT.size
+        if (n - size) % entry:
+            raise ProtocolError(ErrorCode.BAD_LENGTH,
+                                f"{name} sectors are {n - size} bytes, not a whole number of {entry}-byte entries")
+        return cls(*head, tuple(Sector(*Sector.STRUCT.unpack_from(payload, k))
+                                for k in range(size, n, entry)))
     if cls._TAIL == "u16[]":
         if (n - size) % 2:
             raise ProtocolError(ErrorCode.BAD_LENGTH,

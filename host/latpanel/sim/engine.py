@@ -11,6 +11,13 @@ firmware's tables, so a board whose wiring differs from what the firmware was bu
 wrong picture, as hardware would. Everything runs on virtual time: nothing happens between calls.
 See simulator/lpsim.h and simulator/virtual_board.h for the time and light model.
 
+With `flash_file` the host port keeps its flash in that file and the board has a bootloader: power
+on goes through the host port's boot ROM, and the bootloader logic (protocol/SPEC.md section 8:
+erase, write, verify, which image to boot, the INFO it reports) runs for real on the file, while
+the program it starts is the library's built-in application. A missing file is created erased (a
+board with a bootloader and no application: it comes up in the bootloader). `in_bootloader` tells
+which program runs; in the bootloader nothing is scanned (the panel is dark).
+
 The firmware keeps static state, so each live SimPanel needs its own copy of the library: the
 first one of a layout loads build/sim/NAME/liblpsim.so, further ones (while the first is open)
 load a private temporary copy. One thread at a time per SimPanel.
@@ -29,13 +36,31 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import RuntimeFailure
+from ..errors import RuntimeFailure, UserError
 from .board import BoardDescription, board_from_layout
 
 ROOT = Path(__file__).resolve().parents[3]
 NS_PER_BIT = 48  # the host firmware's shift clock: 21 MHz SPI (ports/host/main.c)
 # Host -> device bytes are fed in while at most this much virtual time passes between top-ups.
 FEED_STEP_NS = 100_000
+# The host port's flash (LP_HOST_FLASH_SIZE: the STM32F4's sectors 1-11, protocol/SPEC.md section 8).
+FLASH_FILE_SIZE = 1008 * 1024
+
+
+def check_flash_file(path: str | os.PathLike) -> None:
+    """UserError (one line) unless path can be a flash file: missing (it will be created erased), or
+    a regular file of at most FLASH_FILE_SIZE bytes (a shorter one reads as erased past its end)."""
+    p = Path(path)
+    if p.is_dir():
+        raise UserError(f"flash file {path}: is a directory")
+    if p.exists():
+        if not p.is_file():
+            raise UserError(f"flash file {path}: not a regular file")
+        size = p.stat().st_size
+        if size > FLASH_FILE_SIZE:
+            raise UserError(f"flash file {path}: {size} bytes, larger than the host port's flash ({FLASH_FILE_SIZE} bytes)")
+    elif not p.parent.is_dir():
+        raise UserError(f"flash file {path}: no directory {p.parent}")
 
 
 def cie_level(v: int) -> int:
@@ -118,11 +143,16 @@ _loaded: set[str] = set()  # library files held by a live SimPanel
 
 
 class SimPanel:
-    """One simulated panel: firmware for layout_path on a board described by board_layout_path."""
+    """One simulated panel: firmware for layout_path on a board described by board_layout_path,
+    with its flash in flash_file (a board with a bootloader) or in memory (none)."""
 
-    def __init__(self, layout_path: str | os.PathLike, board_layout_path: str | os.PathLike | None = None) -> None:
+    def __init__(self, layout_path: str | os.PathLike, board_layout_path: str | os.PathLike | None = None,
+                 flash_file: str | os.PathLike | None = None) -> None:
         self.layout_path = str(layout_path)
         self.board_layout_path = str(board_layout_path if board_layout_path is not None else layout_path)
+        self.flash_file = None if flash_file is None else str(flash_file)
+        if self.flash_file is not None:
+            check_flash_file(self.flash_file)
         self.board: BoardDescription = board_from_layout(self.board_layout_path)
         lib_file = build_library(layout_path)
         self._tmpdir = None
@@ -143,12 +173,18 @@ class SimPanel:
             self._release()
             raise ValueError(f"the board of {self.board_layout_path} ({b.rows} rows of {b.row_bits} bits, {b.cells} cells) "
                              f"does not fit the firmware for {self.layout_path} ({fw[0]} rows of {fw[1]} bits, {fw[2]} cells)")
+        assert lib.lpsim_flash_size() == FLASH_FILE_SIZE, "FLASH_FILE_SIZE is not the library's flash size"
+        flash = None if self.flash_file is None else os.fsencode(self.flash_file)
+        if lib.lpsim_flash_file(flash) != 0:
+            self._release()
+            raise UserError(f"flash file {self.flash_file}: cannot be opened or created as the host port's flash")
         self._row_of_address = np.ascontiguousarray(b.row_of_address, dtype=np.int32)
         self._target = b.target
         i32p = ctypes.POINTER(ctypes.c_int32)
         rc = lib.lpsim_create(NS_PER_BIT, b.rows, b.row_bits, b.cells, b.channels, len(self._row_of_address),
                               self._row_of_address.ctypes.data_as(i32p), self._target.ctypes.data_as(i32p))
         if rc != 0:
+            lib.lpsim_flash_file(None)
             self._release()
             raise ValueError(f"the simulator refused the board description of {self.board_layout_path}")
         self.layout_id = lib.lpsim_fw_layout_id()
@@ -163,6 +199,12 @@ class SimPanel:
         for name in ("lpsim_fw_layout_id", "lpsim_fw_cells", "lpsim_fw_rows", "lpsim_fw_row_bits"):
             getattr(lib, name).restype = ctypes.c_uint32
             getattr(lib, name).argtypes = []
+        lib.lpsim_flash_file.restype = ctypes.c_int
+        lib.lpsim_flash_file.argtypes = [ctypes.c_char_p]
+        lib.lpsim_flash_size.restype = ctypes.c_uint32
+        lib.lpsim_flash_size.argtypes = []
+        lib.lpsim_in_bootloader.restype = ctypes.c_int
+        lib.lpsim_in_bootloader.argtypes = []
         lib.lpsim_create.restype = ctypes.c_int
         lib.lpsim_create.argtypes = [ctypes.c_uint32] * 6 + [i32p, i32p]
         lib.lpsim_reset.restype = None
@@ -234,6 +276,12 @@ class SimPanel:
     def now_ns(self) -> int:
         return int(self._lib.lpsim_now_ns())
 
+    @property
+    def in_bootloader(self) -> bool:
+        """True while the bootloader runs (only with a flash file): no scan, a dark panel."""
+        self._check()
+        return bool(self._lib.lpsim_in_bootloader())
+
     # --- picture
     def perceived(self) -> np.ndarray:
         """(cells, 3) float64 in [0, 1], logical cell order: the last complete refresh's light."""
@@ -301,7 +349,8 @@ class SimPanel:
         }
 
     def reset(self) -> None:
-        """Power cycle: firmware and board from scratch, clock at 0 (not in the agreed API; extra)."""
+        """Power cycle: firmware and board from scratch, clock at 0, the flash (file) kept (not in the
+        agreed API; extra)."""
         self._check()
         self._pending.clear()
         self._lib.lpsim_reset()

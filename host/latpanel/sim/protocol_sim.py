@@ -1,4 +1,4 @@
-"""pyserial URL handler `sim://LAYOUT.json?baud=…&ber=…&drop=…&latency=…&seed=…&speed=…&board=…`.
+"""pyserial URL handler `sim://LAYOUT.json?baud=…&ber=…&drop=…&latency=…&seed=…&speed=…&board=…&flash=…`.
 
 `serial.serial_for_url("sim://hw_layouts/hex256.json")` starts an in-process simulated panel for
 that layout and returns a port object talking to it, like pyserial's `loop://`. Relative paths
@@ -13,6 +13,8 @@ Parameters (all optional):
     seed     seed of the fault injection RNG (default 0)
     speed    virtual time per wall time, 0 = as fast as possible (default 1)
     board    the board's layout file when it differs from the firmware's (default: the same)
+    flash    the host port's flash file: a board with a bootloader whose logic runs on the file
+             (created erased when missing; default: no bootloader, the flash in memory)
 
 A bad URL, parameter or layout raises ValueError (what pyserial's callers expect for a malformed
 URL); `port.runner` is the SimRunner, `port.runner.panel` the SimPanel.
@@ -28,7 +30,7 @@ from serial.serialutil import PortNotOpenError, SerialBase, SerialException
 
 from .link import NS, LinkConfig
 
-PARAMS = ("baud", "latency", "ber", "drop", "seed", "speed", "board")
+PARAMS = ("baud", "latency", "ber", "drop", "seed", "speed", "board", "flash")
 
 
 def parse_url(url: str) -> tuple[str, dict]:
@@ -50,7 +52,7 @@ def parse_url(url: str) -> tuple[str, dict]:
                 v = int(value)
                 if v < 0:
                     raise ValueError
-            elif key == "board":
+            elif key in ("board", "flash"):
                 v = value
                 if not v:
                     raise ValueError
@@ -60,7 +62,7 @@ def parse_url(url: str) -> tuple[str, dict]:
                     raise ValueError
         except ValueError:
             what = "a probability in [0, 1]" if key in ("ber", "drop") else \
-                "a file" if key == "board" else "a non-negative number"
+                "a file" if key in ("board", "flash") else "a non-negative number"
             raise ValueError(f"{url}: {key}={value!r} is not {what}") from None
         settings[key] = v
     return path, settings
@@ -104,12 +106,17 @@ class Serial(SerialBase):
         check_layout(path)
         if "board" in settings:
             check_layout(settings["board"], "board layout")
-        from ..errors import RuntimeFailure
+        from ..errors import RuntimeFailure, UserError
+        from .engine import check_flash_file
         from .runner import SimRunner
 
         try:
+            if "flash" in settings:
+                check_flash_file(settings["flash"])
             self.runner = SimRunner(path, link_config(settings), board_layout_path=settings.get("board"),
-                                    speed=settings.get("speed", 1.0), tap_sent=True)
+                                    speed=settings.get("speed", 1.0), tap_sent=True, flash_file=settings.get("flash"))
+        except UserError as exc:  # a flash file that cannot be one: a bad parameter
+            raise ValueError(str(exc)) from None
         except (OSError, RuntimeError, RuntimeFailure) as exc:  # e.g. the engine library did not build
             raise SerialException(f"cannot start the simulator for {path}: {exc}") from None
         self.runner.start()

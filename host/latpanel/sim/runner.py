@@ -8,6 +8,9 @@ byte is in), and what it answers goes back through the link to the host's receiv
 as fast as the CPU goes); when the simulation cannot keep up it re-anchors and counts `lag_events`.
 Every call into the SimPanel happens under `panel_lock`, in the worker thread while it runs.
 
+A firmware reset (RESET, ENTER_BOOTLOADER, BOOT with a flash file) happens inside the panel and is
+not a disconnect: the link and both byte queues go on, and the ACK sent before the reset arrives.
+
 Refresh observers (`add_observer(fn)`, fn(runner, refresh_index, frame_id_or_None)) are called from
 the panel's on_refresh callback: recorders, snapshot and video writers (output.py).
 `SentFrames` decodes the host's stream before the link (what the host meant to send), for pictures
@@ -76,11 +79,12 @@ class SentFrames:
 
 class SimRunner:
     def __init__(self, layout_path: str, link: LinkConfig | None = None, *, board_layout_path: str | None = None,
-                 speed: float = 1.0, panel=None, tap_sent: bool | int = False, slice_ns: int = SLICE_NS) -> None:
+                 speed: float = 1.0, panel=None, tap_sent: bool | int = False, slice_ns: int = SLICE_NS,
+                 flash_file: str | None = None) -> None:
         if speed < 0:
             raise ValueError(f"speed must be >= 0, not {speed}")
         self.layout_path = layout_path
-        self.panel = panel if panel is not None else _engine()(layout_path, board_layout_path)
+        self.panel = panel if panel is not None else _engine()(layout_path, board_layout_path, flash_file=flash_file)
         self.link = Link(link)
         self.speed = speed
         self.slice_ns = slice_ns

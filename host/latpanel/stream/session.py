@@ -2,7 +2,7 @@
 keep-alive, reconnect, a black frame at the end, and the figures of the run.
 
     s = Session(lambda: open_transport(port), layout_id="17b9...", cells=256)
-    s.open()                      # flush, HELLO -> INFO, layout check; NoAnswer / WrongLayout
+    s.open()                      # flush, HELLO -> INFO, layout check; NoAnswer / WrongPanel / InBootloader
     s.submit(cells)               # the newest frame; an unsent older one is dropped (counted)
     s.pump(until)                 # send when a credit allows, read replies, keep-alive, poll
     s.close(black=True)           # a black frame (unless keep), then the link is closed
@@ -27,7 +27,8 @@ from collections import Counter, deque
 from collections.abc import Callable
 
 from ..protocol import PROTOCOL_VERSION, Packet, StreamDecoder, decode_packet, wire
-from ..protocol.constants import ErrorCode, MsgType, PixelFormat
+from ..errors import RuntimeFailure
+from ..protocol.constants import ErrorCode, InfoFlag, MsgType, PixelFormat
 from ..protocol.errors import ProtocolError
 from ..protocol.messages import Ack, Credit, GetStats, Hello, Info, Nak, SetBrightness, Stats
 from .transport import PortUnavailable, Transport, TransportGone
@@ -41,6 +42,11 @@ class NoAnswer(Exception):
 
 class WrongPanel(Exception):
     """The panel answered, but it is not one this session can stream to (layout id, size, version)."""
+
+
+class InBootloader(RuntimeFailure):
+    """The device answered from its bootloader (INFO flags bit 1): nothing to stream to until an
+    application is flashed or started. A RuntimeFailure: the device's state, not the user's input."""
 
 
 class DeviceGone(Exception):
@@ -162,6 +168,12 @@ class Session:
         if info.protocol_version != PROTOCOL_VERSION:
             raise WrongPanel(f"the panel on {t.name} speaks protocol version {info.protocol_version}, "
                              f"not {PROTOCOL_VERSION}")
+        if info.flags & InfoFlag.IN_BOOTLOADER:
+            why = "no valid application" if info.layout_id == 0 else "its application is not running"
+            line = f"the panel on {t.name} is in its bootloader ({why}): flash firmware with latpanel flash"
+            if self.layout_id is None and self.cells is None:
+                raise WrongPanel(line)  # a probe (latpanel ports): not a panel to stream to, nothing failed
+            raise InBootloader(line)
         panel_id = f"{info.layout_id:08x}"
         panel_cells = info.cells_per_module * info.module_count
         if self.layout_id is not None and panel_id != self.layout_id:
@@ -359,6 +371,9 @@ class Session:
             try:
                 self.transport = self._open_transport()
                 self._handshake()
+            except InBootloader:
+                self._drop_transport()  # it came back as a bootloader: streaming stops, nothing to close
+                raise
             except (PortUnavailable, NoAnswer, TransportGone) as e:
                 self._drop_transport()
                 last = e
