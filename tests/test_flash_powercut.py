@@ -12,6 +12,7 @@ moments. Four lanes (each its own simulator and flash file) run side by side to 
 from __future__ import annotations
 
 import json
+import os
 import random
 import select
 import signal
@@ -70,6 +71,13 @@ def start_sim(flash_file: Path) -> tuple[subprocess.Popen, str]:
     return proc, path
 
 
+def hold(path: str) -> int:
+    """An fd on the pty's slave, never read: while it is open the kernel keeps the pty's number,
+    so after the simulator is killed a flasher that opens `path` late finds no device instead of
+    the next simulator another lane started on the same /dev/pts number."""
+    return os.open(path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+
+
 def probe(path: str, timeout: float = 10.0) -> Info:
     """HELLO until an INFO comes: what the device says it is running."""
     with serial.Serial(path, timeout=0.05) as port:
@@ -112,8 +120,9 @@ def lane(index: int, kills: int, images: dict[Path, int], work: Path, outcomes: 
     rng = random.Random(1000 + index)
     order = list(images)
     flash_file = work / f"lane{index}.flash"
-    proc, path = start_sim(flash_file)
+    proc = None
     try:
+        proc, path = start_sim(flash_file)
         # A whole run from a blank flash file measures how long an update takes here.
         t0 = time.monotonic()
         first = flash(order[0], path)
@@ -123,11 +132,15 @@ def lane(index: int, kills: int, images: dict[Path, int], work: Path, outcomes: 
         for k in range(kills):
             target = order[1] if current == order[0] else order[0]  # a real change: every sector
             at = rng.uniform(0.0, 1.1 * full)
+            guard = hold(path)
             run = subprocess.Popen([*CLI, "flash", str(target), "--port", path, "--json"], stdout=subprocess.PIPE,
                                    stderr=subprocess.PIPE, text=True, cwd=ROOT)
             time.sleep(at)
             kill(proc)  # the power cut
-            _, err = run.communicate(timeout=60)
+            try:
+                _, err = run.communicate(timeout=60)
+            finally:
+                os.close(guard)
             lines = [line for line in err.splitlines() if line.strip()]
             assert run.returncode in (0, 1), (run.returncode, err)
             assert run.returncode == 0 or len(lines) == 1, f"not one line: {err!r}"
@@ -148,7 +161,8 @@ def lane(index: int, kills: int, images: dict[Path, int], work: Path, outcomes: 
     except BaseException as exc:  # reported by the main thread
         errors.append(exc)
     finally:
-        kill(proc)
+        if proc is not None:
+            kill(proc)
 
 
 def test_killed_at_100_random_moments_always_comes_up_and_flashes_again(images, tmp_path):

@@ -1,6 +1,7 @@
 """The simulator engine (issue 5): the real firmware core on the host port with the virtual board,
 as build/sim/NAME/liblpsim.so driven through ctypes (latpanel.sim.engine.SimPanel)."""
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -264,3 +265,26 @@ def test_select_addressing_and_colour_order(tmp_path):
         codes = CIE_LEVELS[cells] >> (16 - depth)
         assert np.abs(light - codes / ((1 << depth) - 1)).max() < 1e-12
         assert p.stats()["violations"] == 0
+
+
+def test_simulators_started_at_once_share_one_build(tmp_path):
+    """Three processes that need the same, not yet built library at once (three `latpanel sim` in
+    three terminals): all get a working library, none sees the others' half-written files."""
+    import shutil
+    import subprocess
+    import sys
+
+    from latpanel.sim.engine import library_path
+
+    layout = tmp_path / f"race{os.getpid()}.json"
+    shutil.copyfile(ROOT / "hw_layouts" / "hex256.json", layout)
+    out = library_path(layout).parent
+    code = ("import sys; from latpanel.sim.engine import SimPanel\n"
+            "with SimPanel(sys.argv[1]) as p: assert p.board.cells == 256")
+    try:
+        procs = [subprocess.Popen([sys.executable, "-c", code, str(layout)], stderr=subprocess.PIPE, text=True)
+                 for _ in range(3)]
+        results = [(p.wait(timeout=600), p.stderr.read()) for p in procs]
+        assert all(status == 0 for status, _ in results), results
+    finally:
+        shutil.rmtree(out, ignore_errors=True)

@@ -376,8 +376,8 @@ static void handle(const lp_packet *pk)
     case LP_TYPE_BOOT:
     case LP_TYPE_RESET: on_update(pk, &m); return;
     default:
-        /* lp_msg_decode knows exactly the types above below 0x80 (the reserved update range
-         * included is refused by it as unknown). */
+        /* lp_msg_decode knows exactly the types above below 0x80 (the reserved ranges, 0x38-0x3F
+         * among them, it refuses as unknown; GET_SLOT to UPDATE_VERIFY were refused before it). */
         assert(0 && "decoded host type without a handler");
         err = LP_ERR_UNKNOWN_TYPE;
         break;

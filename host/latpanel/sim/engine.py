@@ -25,6 +25,7 @@ load a private temporary copy. One thread at a time per SimPanel.
 from __future__ import annotations
 
 import ctypes
+import fcntl
 import hashlib
 import os
 import shutil
@@ -120,21 +121,26 @@ def build_library(layout_path: str | os.PathLike) -> Path:
     if not layout.is_file():
         raise FileNotFoundError(f"layout file {layout_path} not found")
     lib = library_path(layout)
-    # Libraries are per layout name: the stamp says which layout content this one was built
-    # from, so a layout of the same name elsewhere (or edited back to an older time) rebuilds it.
-    stamp = lib.with_name(lib.name + ".layout-sha256")
-    digest = hashlib.sha256(layout.read_bytes()).hexdigest()
-    if lib.is_file() and stamp.is_file() and stamp.read_text().strip() == digest:
-        built = lib.stat().st_mtime
-        if all(p.stat().st_mtime <= built for p in _sources(layout) if p.exists()):
-            return lib
-    r = subprocess.run(["make", "--no-print-directory", "sim-lib", f"LAYOUT={layout}"], cwd=ROOT,
-                       capture_output=True, text=True)
-    if r.returncode != 0 or not lib.is_file():
-        lines = (r.stderr.strip() + "\n" + r.stdout.strip()).strip().splitlines() or ["no output"]
-        ours = [line for line in lines if line.startswith("make sim-lib:")]
-        raise RuntimeFailure(f"building the simulator library for {layout_path} failed: {(ours or lines)[-1]}")
-    stamp.write_text(digest + "\n")
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    # Several simulators started at once (one per terminal, or a test's lanes) would run make on
+    # the same objects side by side: one builds, the others wait and then find it fresh.
+    with open(lib.with_name(".build-lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        # Libraries are per layout name: the stamp says which layout content this one was built
+        # from, so a layout of the same name elsewhere (or edited back to an older time) rebuilds it.
+        stamp = lib.with_name(lib.name + ".layout-sha256")
+        digest = hashlib.sha256(layout.read_bytes()).hexdigest()
+        if lib.is_file() and stamp.is_file() and stamp.read_text().strip() == digest:
+            built = lib.stat().st_mtime
+            if all(p.stat().st_mtime <= built for p in _sources(layout) if p.exists()):
+                return lib
+        r = subprocess.run(["make", "--no-print-directory", "sim-lib", f"LAYOUT={layout}"], cwd=ROOT,
+                           capture_output=True, text=True)
+        if r.returncode != 0 or not lib.is_file():
+            lines = (r.stderr.strip() + "\n" + r.stdout.strip()).strip().splitlines() or ["no output"]
+            ours = [line for line in lines if line.startswith("make sim-lib:")]
+            raise RuntimeFailure(f"building the simulator library for {layout_path} failed: {(ours or lines)[-1]}")
+        stamp.write_text(digest + "\n")
     return lib
 
 
