@@ -1,5 +1,5 @@
 # Host build of the portable protocol core (static library), its tests (ctest) and benchmark;
-# with -DLP_FUZZ=ON and clang, the libFuzzer target. Used by firmware/tests.mk:
+# with -DLP_FUZZ=ON and clang, the libFuzzer targets. Used by firmware/tests.mk:
 #   cmake -S firmware -B build/firmware-tests -DPython3_EXECUTABLE=... && ctest --test-dir ...
 cmake_minimum_required(VERSION 3.20)
 project(latpanel_firmware LANGUAGES C)
@@ -9,7 +9,7 @@ set(CMAKE_C_STANDARD_REQUIRED ON)
 set(CMAKE_C_EXTENSIONS OFF) # -std=c11, not gnu11: the core must not lean on extensions
 
 option(LP_SANITIZE "build the tests with -fsanitize=address,undefined when the compiler can" ON)
-option(LP_FUZZ "build the libFuzzer target fuzz_decoder (needs clang)" OFF)
+option(LP_FUZZ "build the libFuzzer targets fuzz_decoder and fuzz_boot (needs clang)" OFF)
 
 set(LP_STRICT -Wall -Wextra -Werror -pedantic)
 set(LP_VECTORS_DIR ${CMAKE_CURRENT_SOURCE_DIR}/../protocol/vectors)
@@ -129,6 +129,43 @@ if(LP_FUZZ)
     COMMENT "Writing the fuzz seed corpus from protocol/vectors"
     VERBATIM)
   add_custom_target(fuzz_seeds DEPENDS ${CMAKE_CURRENT_BINARY_DIR}/seeds/.stamp)
+
+  # The bootloader's request handling on the host port (in-memory link, flash in RAM). The flash
+  # and link-write calls go through the harness (ld --wrap), which checks each erase and write
+  # against the request being handled and each reply as it is written.
+  set(LP_FUZZ_BOOT_DIRS ${LP_CORE_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/src ${CMAKE_CURRENT_SOURCE_DIR}/src/boot
+      ${CMAKE_CURRENT_SOURCE_DIR}/ports/host)
+  # The CRC runs over up to the whole 992 KB slot per GET_SLOT, UPDATE_VERIFY or BOOT: with the
+  # fuzzer's compare tracing in its byte loop it took 80 % of the time. It has nothing to learn
+  # from (no branches on data; fuzz_decoder checks it bitwise), so it is sanitized only.
+  add_library(fuzz_boot_crc32 OBJECT ${LP_CORE_DIR}/lp_crc32.c)
+  target_compile_options(fuzz_boot_crc32 PRIVATE ${LP_STRICT} -O2 -g -fsanitize=address,undefined
+                         -fno-sanitize-recover=all -fno-omit-frame-pointer)
+  set(LP_FUZZ_BOOT_CODEC ${LP_CORE_SOURCES})
+  list(REMOVE_ITEM LP_FUZZ_BOOT_CODEC ${LP_CORE_DIR}/lp_crc32.c)
+  add_executable(fuzz_boot tests/fuzz_boot.c src/boot/lp_boot.c src/boot/lp_boot_slot.c src/boot/lp_image.c
+                 ports/host/lp_port_host_link.c ports/host/lp_port_host_misc.c ${LP_FUZZ_BOOT_CODEC}
+                 $<TARGET_OBJECTS:fuzz_boot_crc32>)
+  target_include_directories(fuzz_boot PRIVATE ${LP_FUZZ_BOOT_DIRS})
+  target_compile_options(fuzz_boot PRIVATE ${LP_STRICT} -O1 -g ${LP_FUZZ_FLAGS})
+  target_link_options(fuzz_boot PRIVATE ${LP_FUZZ_FLAGS}
+                      -Wl,--wrap=lp_port_flash_erase,--wrap=lp_port_flash_write,--wrap=lp_port_flash_read
+                      -Wl,--wrap=lp_port_link_write)
+  # Its seeds (whole update sequences, the refusals) from the same file, so that they follow the
+  # harness's input format.
+  add_executable(fuzz_boot_seedgen tests/fuzz_boot.c)
+  target_compile_definitions(fuzz_boot_seedgen PRIVATE LP_FUZZ_BOOT_SEEDS)
+  target_include_directories(fuzz_boot_seedgen PRIVATE ${LP_FUZZ_BOOT_DIRS})
+  target_compile_options(fuzz_boot_seedgen PRIVATE ${LP_STRICT})
+  set(LP_FUZZ_BOOT_SEEDS ${CMAKE_CURRENT_BINARY_DIR}/seeds_boot)
+  add_custom_command(
+    OUTPUT ${LP_FUZZ_BOOT_SEEDS}/.stamp
+    COMMAND ${CMAKE_COMMAND} -E make_directory ${LP_FUZZ_BOOT_SEEDS}
+    COMMAND fuzz_boot_seedgen ${LP_FUZZ_BOOT_SEEDS}
+    DEPENDS fuzz_boot_seedgen
+    COMMENT "Writing the bootloader fuzz seeds"
+    VERBATIM)
+  add_custom_target(fuzz_boot_seeds DEPENDS ${LP_FUZZ_BOOT_SEEDS}/.stamp)
 endif()
 
 # The portable core beyond the protocol codec (issue 4): each area brings its own targets and tests.

@@ -1,5 +1,6 @@
-# firmware C codec: `make ctest` (unit and vector tests under ctest) and `make fuzz` (libFuzzer,
-# about 60 s). Included by the top-level Makefile, which defines PY, BUILD and setup.
+# firmware C tests: `make ctest` (unit and vector tests under ctest) and `make fuzz` (libFuzzer on
+# the decoder and the bootloader, about 60 s in all). Included by the top-level Makefile, which
+# defines PY, BUILD and setup.
 FW_TESTS_BUILD := $(BUILD)/firmware-tests
 FW_FUZZ_BUILD := $(BUILD)/fuzz
 FUZZ_TIME ?= 60
@@ -12,21 +13,30 @@ ctest: setup
 	@cmake --build $(FW_TESTS_BUILD) --parallel -- --no-print-directory
 	ctest --test-dir $(FW_TESTS_BUILD) --output-on-failure
 
-# Fails on any finding (crash, sanitizer report, leak, timeout); the log is in build/fuzz/fuzz.log,
-# a failing input in build/fuzz/artifacts/. New corpus entries accumulate in build/fuzz/corpus.
+# Fails on any finding (crash, sanitizer report, leak, timeout). FUZZ_TIME is the total: two thirds
+# for the decoder (fuzz_decoder), a third for the bootloader (fuzz_boot), at least 1 s each. Each
+# fuzzer has its directory build/fuzz/<decoder|boot>/: the log fuzz.log, a failing input in
+# artifacts/, new corpus entries accumulating in corpus/.
 fuzz: setup
 	@cmake -S firmware -B $(FW_FUZZ_BUILD) -DCMAKE_C_COMPILER=clang -DLP_FUZZ=ON $(FW_CMAKE_PY) --log-level=WARNING
-	@cmake --build $(FW_FUZZ_BUILD) --parallel --target fuzz_decoder fuzz_seeds -- --no-print-directory
-	@mkdir -p $(FW_FUZZ_BUILD)/corpus $(FW_FUZZ_BUILD)/artifacts
-	@echo "fuzzing the decoder for $(FUZZ_TIME) s (log: $(FW_FUZZ_BUILD)/fuzz.log)"
-	@$(FW_FUZZ_BUILD)/fuzz_decoder -max_total_time=$(FUZZ_TIME) -max_len=8192 -timeout=10 \
-	    -print_final_stats=1 -artifact_prefix=$(FW_FUZZ_BUILD)/artifacts/ \
-	    $(FW_FUZZ_BUILD)/corpus $(FW_FUZZ_BUILD)/seeds >$(FW_FUZZ_BUILD)/fuzz.log 2>&1; \
+	@cmake --build $(FW_FUZZ_BUILD) --parallel --target fuzz_decoder fuzz_seeds fuzz_boot fuzz_boot_seeds -- --no-print-directory
+	@boot=$$(( $(FUZZ_TIME) / 3 )); [ $$boot -ge 1 ] || boot=1; \
+	decoder=$$(( $(FUZZ_TIME) - boot )); [ $$decoder -ge 1 ] || decoder=1; \
+	$(call fw_fuzz_run,decoder,$$decoder,8192,$(FW_FUZZ_BUILD)/seeds) && \
+	$(call fw_fuzz_run,boot,$$boot,4096,$(FW_FUZZ_BUILD)/seeds_boot)
+
+# One fuzzer run as a shell command: $(1) the name (fuzz_$(1), build/fuzz/$(1)/), $(2) seconds,
+# $(3) -max_len, $(4) the seed corpus. Exits the shell with 1 on a finding.
+fw_fuzz_run = { dir=$(FW_FUZZ_BUILD)/$(1); mkdir -p $$dir/corpus $$dir/artifacts; \
+	echo "fuzz_$(1): $(2) s (log: $$dir/fuzz.log)"; \
+	$(FW_FUZZ_BUILD)/fuzz_$(1) -max_total_time=$(2) -max_len=$(3) -timeout=10 \
+	    -print_final_stats=1 -artifact_prefix=$$dir/artifacts/ \
+	    $$dir/corpus $(4) >$$dir/fuzz.log 2>&1; \
 	status=$$?; \
-	runs=$$(sed -n 's/^stat::number_of_executed_units: *//p' $(FW_FUZZ_BUILD)/fuzz.log); \
+	runs=$$(sed -n 's/^stat::number_of_executed_units: *//p' $$dir/fuzz.log); \
 	if [ $$status -ne 0 ]; then \
-	  tail -n 60 $(FW_FUZZ_BUILD)/fuzz.log; \
-	  echo "fuzz: FAILED after $${runs:-?} executions (exit $$status); input in $(FW_FUZZ_BUILD)/artifacts/" >&2; \
+	  tail -n 60 $$dir/fuzz.log; \
+	  echo "fuzz_$(1): FAILED after $${runs:-?} executions (exit $$status); input in $$dir/artifacts/" >&2; \
 	  exit 1; \
 	fi; \
-	echo "fuzz: $$runs executions, no findings"
+	echo "fuzz_$(1): $$runs executions, no findings"; }

@@ -750,6 +750,13 @@ static void naks_begin(void)
     static const uint8_t d[4] = {1, 2, 3, 4};
     m = write_msg(0, d, 4);
     request(&m, LP_ERR_NO_UPDATE);
+    /* ... and so does one of the wrong length. */
+    m = begin_msg(img_a.header, 36);
+    request(&m, 0);
+    m = begin_msg(longer, 37);
+    request(&m, LP_ERR_BAD_LENGTH);
+    m = write_msg(0, d, 4);
+    request(&m, LP_ERR_NO_UPDATE);
     /* Sizes at the limit: the whole slot is fine. */
     header_fields whole = img_a.f;
     whole.payload_size = SLOT_BYTES;

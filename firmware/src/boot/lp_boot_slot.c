@@ -46,12 +46,12 @@ static bool program(uint32_t at, const uint8_t *data, size_t len)
 
 lp_error lp_boot_slot_begin(const uint8_t *header, size_t len)
 {
+    /* A new UPDATE_BEGIN starts over, also when it is refused (whatever the reason, its length
+     * too): no write may land for an image the host has moved away from. */
+    session.active = false;
     if (len != LP_IMAGE_HEADER_SIZE) {
         return LP_ERR_BAD_LENGTH;
     }
-    /* A new UPDATE_BEGIN starts over, also when it is refused: no write may land for an image
-     * the host has moved away from. */
-    session.active = false;
     lp_image_header h;
     switch (lp_image_header_parse(header, len, &h)) {
     case LP_IMAGE_HEADER_OK: break;
