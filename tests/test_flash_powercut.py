@@ -25,8 +25,7 @@ from pathlib import Path
 import pytest
 import serial
 
-from latpanel.flash.image import read_image, write_image
-from latpanel.flash.update import version_text
+from latpanel.flash.image import read_image, version_text, write_image
 from latpanel.protocol import Packet, StreamDecoder
 from latpanel.protocol.messages import Hello, Info, decode_packet, wire
 

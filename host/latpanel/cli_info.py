@@ -6,6 +6,7 @@ import time
 
 from .cli_types import positive
 from .errors import RuntimeFailure, UserError
+from .flash.image import version_text
 
 DEFAULT_BAUD = 2_000_000  # the STM32F4 port's default (LP_STM32_BAUD); ignored by ptys and sockets
 RETRY_S = 0.5  # HELLO and GET_STATS are resent this often until both are answered
@@ -135,13 +136,10 @@ def as_dict(info, stats, slot=None) -> dict:
         del s["acked_seq"], s["first"], s["sectors"]
         s["image_state_name"] = IMAGE_STATES.get(slot.image_state, "unknown")
         s["image_layout_id"] = f"{slot.image_layout_id:08x}"
-        s["image_version"] = _version(slot.image_version) if slot.image_state else None
+        s["image_version"] = version_text(slot.image_version) if slot.image_state else None
         out["slot"] = s
     return out
 
-
-def _version(v: int) -> str:
-    return f"{v >> 16}.{v >> 8 & 0xFF}.{v & 0xFF}"
 
 
 def _bits(value: int, names: dict[int, str]) -> str:
@@ -162,7 +160,7 @@ def text(port: str, info, stats, slot=None) -> str:
         f"panel on {port}",
         f"  protocol       {info.protocol_version}",
         f"  board          {BOARDS.get(info.board_id, 'unknown')} ({info.board_id})",
-        f"  firmware       {_version(fw)}",
+        f"  firmware       {version_text(fw)}",
         f"  layout id      {info.layout_id:08x}",
         f"  cells          {cells} = {info.module_count} module{'s' if info.module_count != 1 else ''} x "
         f"{info.cells_per_module}, {info.channels} channels",
@@ -187,9 +185,9 @@ def text(port: str, info, stats, slot=None) -> str:
 
 def bootloader_text(port: str, info, slot) -> str:
     if slot.image_state == 1:
-        image = f"firmware {_version(slot.image_version)}, layout {slot.image_layout_id:08x} (valid: a reset starts it)"
+        image = f"firmware {version_text(slot.image_version)}, layout {slot.image_layout_id:08x} (valid: a reset starts it)"
     elif slot.image_state == 2:
-        image = (f"firmware {_version(slot.image_version)}, layout {slot.image_layout_id:08x}, fails its CRC check "
+        image = (f"firmware {version_text(slot.image_version)}, layout {slot.image_layout_id:08x}, fails its CRC check "
                  f"(flash firmware with latpanel flash)")
     else:
         image = "none (flash firmware with latpanel flash)"
@@ -197,7 +195,7 @@ def bootloader_text(port: str, info, slot) -> str:
         f"bootloader on {port} (no application running)",
         f"  protocol       {info.protocol_version}",
         f"  board          {BOARDS.get(info.board_id, 'unknown')} ({info.board_id})",
-        f"  bootloader     {_version(info.firmware_version)}",
+        f"  bootloader     {version_text(info.firmware_version)}",
         f"  installed      {image}",
         f"  slot           {slot.slot_size} B in {slot.sector_count} sectors",
         f"  max payload    {info.max_payload} B, write window {info.frame_buffers}",

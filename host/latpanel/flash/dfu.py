@@ -20,7 +20,7 @@ from pathlib import Path
 
 from ..errors import RuntimeFailure, UserError
 from . import dfuse
-from .image import BOARD_STM32F4, HEADER_SIZE, MAGIC, read_image
+from .image import BOARD_STM32F4, HEADER_SIZE, MAGIC, read_image, version_text
 
 DEFAULT_VID, DEFAULT_PID = 0x0483, 0xDF11  # STMicroelectronics, "STM32 BOOTLOADER" (DfuSe)
 
@@ -218,7 +218,7 @@ def flash_dfu(image_path, bootloader_path, vid, pid, serial, progress, backend=N
         layout = device.layout
     finally:
         device.close()
-    version = _version_text(image.firmware_version)
+    version = version_text(image.firmware_version)
     return {"method": "dfu", "serial": dev_serial, "board": image.board_id, "bytes_written": written,
             "sectors_erased": len(erased), "erased_bytes": sum(s.size for s in erased),
             "seconds": round(time.monotonic() - started, 3), "version": version,
@@ -259,6 +259,3 @@ def _run(device: dfuse.DfuseDevice, plan, erased, step) -> bool:
         raise RuntimeFailure(f"DFU: installed and verified, but leaving DFU failed ({exc}); "
                              "set BOOT0 low and reset the board to start it") from None
 
-
-def _version_text(version: int) -> str:
-    return f"{version >> 16}.{(version >> 8) & 0xFF}.{version & 0xFF}"

@@ -36,6 +36,12 @@ class FirmwareImage:
     payload: bytes
 
 
+def version_text(version: int | None) -> str:
+    """firmware_version (major << 16 | minor << 8 | patch, FIRMWARE_IMAGE.md) as "major.minor.patch";
+    "none" for None (no firmware)."""
+    return "none" if version is None else f"{version >> 16}.{version >> 8 & 0xFF}.{version & 0xFF}"
+
+
 def _check_uint(name: str, value: int, bits: int) -> None:
     if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value < (1 << bits):
         raise UserError(f"firmware image: {name} {value!r} is not a u{bits} (0 .. {(1 << bits) - 1})")

@@ -17,7 +17,7 @@ import zlib
 from pathlib import Path
 
 from ..errors import UserError
-from .image import BOARD_IDS, BOARD_STM32F4, HEADER_SIZE, read_image, write_image
+from .image import BOARD_IDS, BOARD_STM32F4, HEADER_SIZE, read_image, version_text, write_image
 
 DEFAULT_LOAD_ADDRESS = {BOARD_STM32F4: 0x08008000}  # the slot after the bootloader and the record sector
 
@@ -141,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
     info = read_image(image)
     print(f"image: {args.output} ({len(image)} B, payload {info.payload_size} B CRC-32 0x{zlib.crc32(info.payload):08x}, "
           f"header {HEADER_SIZE} B; board {info.board_id}, layout {info.layout_id:08x}, "
-          f"version {version >> 16}.{(version >> 8) & 0xFF}.{version & 0xFF}, load 0x{info.load_address:08x})")
+          f"version {version_text(version)}, load 0x{info.load_address:08x})")
     return 0
 
 

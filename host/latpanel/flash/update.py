@@ -30,7 +30,7 @@ from ..protocol.constants import FLASH_WRITE_OVERHEAD, ErrorCode, ImageState, In
 from ..protocol.errors import ProtocolError
 from ..protocol.messages import (Ack, Boot, EnterBootloader, FlashErase, FlashWrite, GetSlot, Hello, Info, Nak,
                                  Reset, Sector, Slot, UpdateBegin, UpdateVerify)
-from .image import BOARD_HOST, BOARD_STM32F4, FirmwareImage
+from .image import BOARD_HOST, BOARD_STM32F4, FirmwareImage, version_text
 
 BOARD_NAMES = {BOARD_HOST: "host port (simulator)", BOARD_STM32F4: "STM32F405/407"}
 # Where each board's application slot starts (SPEC section 8 table): an image linked for another
@@ -45,10 +45,6 @@ LINE_ERRORS = {ErrorCode.BAD_CRC, ErrorCode.FRAMING, ErrorCode.OVERSIZE, ErrorCo
 RESEND_ERRORS = LINE_ERRORS | {ErrorCode.CHUNK_CRC, ErrorCode.NOT_READY}
 # NAKs that are the image's fault (exit 2); any other NAK is the device's or the link's (exit 1).
 IMAGE_ERRORS = {ErrorCode.WRONG_BOARD, ErrorCode.TOO_LARGE}
-
-
-def version_text(v: int | None) -> str:
-    return "none" if v is None else f"{v >> 16}.{v >> 8 & 0xFF}.{v & 0xFF}"
 
 
 def board_text(board_id: int) -> str:
