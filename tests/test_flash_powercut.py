@@ -178,6 +178,9 @@ def test_killed_at_100_random_moments_always_comes_up_and_flashes_again(images, 
         raise errors[0]
     assert len(outcomes) == KILLS
     kinds = {kind for kind, _ in outcomes}
+    counts = {kind: sum(1 for k, _ in outcomes if k == kind) for kind in ("old", "bootloader", "new")}
+    print(f"power cuts: came up with the old image {counts['old']}, in the bootloader {counts['bootloader']}, "
+          f"with the new image {counts['new']} times (pytest -s shows this)")
     # Cuts landed inside the update (no bootable image: the bootloader came up) and outside it.
     assert "bootloader" in kinds, outcomes
     assert kinds & {"old", "new"}, outcomes
