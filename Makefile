@@ -69,6 +69,14 @@ demo: setup
 	    hw_layouts/hex256.json hw_layouts/quad1024.json hw_layouts/rect512.json
 	$(PY) -m latpanel.sim.demo --layout hw_layouts/quad1024.json --image demo/astronaut.png \
 	    -o $(BUILD)/demo/quad1024-sim.png
+	@# Firmware update: build the host image, install it on a simulated board with a bootloader and
+	@# an erased flash file, then once more (every sector already identical: nothing written).
+	@$(MAKE) --no-print-directory -s firmware BOARD=host LAYOUT=hw_layouts/quad1024.json >/dev/null
+	@rm -f $(BUILD)/demo/quad1024.flash
+	$(LATPANEL) flash $(BUILD)/firmware/host-quad1024/latpanel.lpfw \
+	    --port "sim://hw_layouts/quad1024.json?baud=2000000&flash=$(BUILD)/demo/quad1024.flash"
+	$(LATPANEL) flash $(BUILD)/firmware/host-quad1024/latpanel.lpfw \
+	    --port "sim://hw_layouts/quad1024.json?baud=2000000&flash=$(BUILD)/demo/quad1024.flash"
 	@echo "demo pictures and exports are in $(BUILD)/demo/"
 
 bench: setup
