@@ -240,7 +240,7 @@ void lpsim_stats(lpsim_stats_t *out)
     lp_host_drive_counts c;
     lp_host_drive_get_counts(&c);
     lp_msg_stats st;
-    memset(&st, 0, sizeof st); /* the bootloader keeps no STATS (it refuses GET_STATS) */
+    memset(&st, 0, sizeof st); /* the bootloader has no display: no frame counts, all 0 here */
     if (!lp_host_boot_in_bootloader()) {
         lp_device_stats(&st);
     }
