@@ -4,10 +4,12 @@ A `latpanel sim --flash-file F` process is killed with SIGKILL (a power cut: not
 no handler runs) at 100 random moments while `latpanel flash` updates it, and started again on the
 same file. Each time it must come up — answer HELLO with the bootloader's INFO or with a valid
 application's INFO, whose version is the old or the new image's, never anything else — and a new
-`latpanel flash` must then succeed. Kill moments are uniform over the measured length of a whole
-flash run, so they fall before, in and after the window in which the device has no bootable image;
-the test also checks that both outcomes occurred, so it cannot pass by killing only at harmless
-moments. Four lanes (each its own simulator and flash file) run side by side to keep it short.
+`latpanel flash` must then succeed. Kill moments are uniform over the update itself: from the
+moment the flasher has started (its start-up until it parses its arguments is measured in the
+same lane and skipped) to the end of a whole run (measured from a blank flash file), so they
+fall before, in and after the window in which the device has no bootable image; the test also
+checks that both outcomes occurred, so it cannot pass by killing only at harmless moments. Four
+lanes (each its own simulator and flash file) run side by side to keep it short.
 """
 from __future__ import annotations
 
@@ -102,6 +104,19 @@ def flash(image: Path, path: str) -> subprocess.CompletedProcess:
                           timeout=120, cwd=ROOT)
 
 
+def startup_s() -> float:
+    """How long `latpanel flash` takes before it could open a port: a run whose image is missing
+    stops right there (exit 2). The fastest of three."""
+    best = float("inf")
+    for _ in range(3):
+        t0 = time.monotonic()
+        r = subprocess.run([*CLI, "flash", "/nonexistent/x.lpfw", "--port", "/dev/null"], capture_output=True,
+                           text=True, timeout=60, cwd=ROOT)
+        best = min(best, time.monotonic() - t0)
+        assert r.returncode == 2, r.stderr
+    return best
+
+
 def kill(proc: subprocess.Popen) -> None:
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=30)
@@ -126,11 +141,13 @@ def lane(index: int, kills: int, images: dict[Path, int], work: Path, outcomes: 
         t0 = time.monotonic()
         first = flash(order[0], path)
         full = time.monotonic() - t0
+        start = startup_s()
+        assert start < full
         assert first.returncode == 0, first.stderr
         current = order[0]
         for k in range(kills):
             target = order[1] if current == order[0] else order[0]  # a real change: every sector
-            at = rng.uniform(0.0, 1.1 * full)
+            at = rng.uniform(start, full)
             guard = hold(path)
             run = subprocess.Popen([*CLI, "flash", str(target), "--port", path, "--json"], stdout=subprocess.PIPE,
                                    stderr=subprocess.PIPE, text=True, cwd=ROOT)
