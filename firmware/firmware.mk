@@ -36,8 +36,12 @@ FW_WARN := -std=c11 -Wall -Wextra -Werror
 
 ifeq ($(BOARD),stm32f4)
 FW_CC := arm-none-eabi-gcc
+# The bootloader's write window is 1 here: the F405/407 has one flash bank, and while a byte is
+# programmed a fetch from flash that misses the cache stalls, the receive interrupt's too, so
+# bytes arriving then could overrun USART1. With W = 1 the host sends the next chunk only after the ACK, when the
+# programming is done.
 FW_CFLAGS := -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -Os -ffunction-sections \
-             -fdata-sections $(FW_WARN) $(STM32_CFLAGS)
+             -fdata-sections $(FW_WARN) -DLP_BOOT_WRITE_WINDOW=1u $(STM32_CFLAGS)
 FW_LDSCRIPT := firmware/ports/stm32f4/stm32f4.ld
 FW_BOOT_LDSCRIPT := firmware/ports/stm32f4/boot.ld
 FW_LDSCRIPTS := $(FW_LDSCRIPT) $(FW_BOOT_LDSCRIPT) firmware/ports/stm32f4/stm32f4_memory.ld

@@ -368,6 +368,7 @@ def test_qemu_bootloader_alone_serves_and_reports_flash_errors(hex256, boot_qemu
     try:
         info = link.hello()
         assert info.flags == BOOTLOADER_PRESENT | IN_BOOTLOADER and info.layout_id == 0, info
+        assert info.frame_buffers == 1  # write window 1: programming stalls the receive interrupt
         link.expect_nak("BOOT", b"", "NO_IMAGE")
         link.expect_nak("FLASH_ERASE", struct.pack("<I", 0), "NO_UPDATE")
         link.expect_ack("UPDATE_BEGIN", header)  # the record sector already reads erased

@@ -16,7 +16,9 @@
 /* Added: the bootloader's INFO numbers (SPEC section 8), overridable with -D. max_payload bounds
  * FLASH_WRITE: 1032 carries 1024-byte chunks. The write window W is INFO frame_buffers and every
  * ACK's credits: the host keeps up to W FLASH_WRITEs unanswered, so a port's receive ring must
- * hold W encoded packets (about W * 1045 bytes) while a chunk is programmed. */
+ * hold W encoded packets (about W * 1045 bytes) while a chunk is programmed, and must keep
+ * receiving meanwhile; a port that cannot (the STM32F4: programming stalls its flash fetches,
+ * firmware.mk) sets W to 1. */
 #ifndef LP_BOOT_MAX_PAYLOAD
 #define LP_BOOT_MAX_PAYLOAD 1032u
 #endif
