@@ -65,7 +65,7 @@ void lp_host_set_has_bootloader(int value);
 /* Power on: a pending ENTER_BOOTLOADER request is lost (as the RAM word on a board), then the
  * reset decision: with a bootloader (lp_port_has_bootloader) lp_boot_should_start_application
  * chooses between the application (lp_core_init) and the bootloader (lp_boot_init); without one
- * the application runs, as before issue 7. Takes over the lp_host_on_reset hook. */
+ * the application runs at once. Takes over the lp_host_on_reset hook. */
 void lp_host_boot_power_on(void);
 /* One main-loop turn of whichever program runs (lp_core_poll or lp_boot_poll). A reset asked for
  * during it (RESET, ENTER_BOOTLOADER) re-runs the decision, a start request (BOOT) starts the
