@@ -146,9 +146,9 @@ typedef struct {
 #define LP_MSG_MAX_FIXED 46
 
 /* Decodes a payload of the given type into msg (zeroed first). Returns LP_OK,
- * LP_ERR_UNKNOWN_TYPE (including the reserved 0x38-0x3F, 0xB0 and 0xB2-0xBF), or LP_ERR_BAD_LENGTH (shorter than
- * the fixed fields, longer for a message without tail, odd SET_LUT tail, SLOT tail not whole
- * entries). */
+ * LP_ERR_UNKNOWN_TYPE (including the reserved 0x38-0x3F, 0xB0 and 0xB2-0xBF), or
+ * LP_ERR_BAD_LENGTH (shorter than the fixed fields, longer for a message without tail, odd
+ * SET_LUT tail, SLOT tail not whole entries). */
 lp_error lp_msg_decode(uint8_t type, const uint8_t *payload, size_t len, lp_msg *msg);
 
 /* Encodes msg's payload into out. Returns the payload length, which is 0 for GET_STATS and empty
