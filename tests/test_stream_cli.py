@@ -163,9 +163,34 @@ def test_ports_json_lists_the_simulator_pty_with_its_layout_id(sim_pty):
     mine = [p for p in ports if p["port"] == sim_pty]
     assert len(mine) == 1, ports
     assert mine[0]["layout_id"] == LAYOUT.layout_id and mine[0]["board_id"] == 1 and mine[0]["cells"] == 256
+    assert mine[0]["mode"] == "application"
     assert {"kind", "vid", "pid", "serial", "board"} <= set(mine[0])
     text = subprocess.run([*CLI, "ports"], capture_output=True, text=True, cwd=ROOT, timeout=60)
     assert sim_pty in text.stdout and LAYOUT.layout_id in text.stdout
+
+
+def test_ports_names_a_board_in_its_bootloader_and_auto_never_picks_it(tmp_path, capsys):
+    """A simulator with an erased flash file is a board in its bootloader: `latpanel ports` says so
+    (not "no answer"), and --port auto does not take it for a panel."""
+    proc = subprocess.Popen([*CLI, "sim", "--layout", str(HEX256), "--flash-file", str(tmp_path / "f.bin")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        ready, _, _ = select.select([proc.stdout], [], [], 60)
+        assert ready
+        path = proc.stdout.readline().strip()
+        out = subprocess.run([*CLI, "ports", "--json"], capture_output=True, text=True, cwd=ROOT, timeout=60)
+        assert out.returncode == 0, out.stderr
+        mine = [p for p in json.loads(out.stdout) if p["port"] == path]
+        assert len(mine) == 1 and mine[0]["mode"] == "bootloader" and mine[0]["board_id"] == 1, mine
+        assert mine[0]["layout_id"] is None and mine[0]["cells"] is None
+        text = subprocess.run([*CLI, "ports"], capture_output=True, text=True, cwd=ROOT, timeout=60)
+        line = [x for x in text.stdout.splitlines() if x.startswith(path + " ")]
+        assert len(line) == 1 and "in its bootloader" in line[0], text.stdout
+        rc = main(["stream", "pattern:walk", "--port", "auto", "--layout", str(HEX256), "--frames", "1"])
+        assert rc == 2 and "no panel with layout id" in capsys.readouterr().err
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.communicate(timeout=30)
 
 
 def test_port_auto_finds_the_one_panel_with_the_layout(sim_pty, capsys):

@@ -231,6 +231,11 @@ def _ports(args) -> int:
         print("no serial ports or HID devices")
     for p in ports:
         ids = f"{p['vid']}:{p['pid']}" if p["vid"] else "-"
-        panel = f"{p['board']}, layout {p['layout_id']}, {p['cells']} cells" if p["layout_id"] else "no answer"
+        if p.get("mode") == "bootloader":
+            panel = f"{p['board']}, in its bootloader (latpanel info --port {p['port']} tells more)"
+        elif p["layout_id"]:
+            panel = f"{p['board']}, layout {p['layout_id']}, {p['cells']} cells"
+        else:
+            panel = "no answer"
         print(f"{p['port']:<24} {p['kind']:<6} {ids:<9} {p['serial'] or '-':<14} {p['description'] or '-'}: {panel}")
     return 0

@@ -12,6 +12,7 @@ import re
 from concurrent.futures import ThreadPoolExecutor
 
 from ..errors import UserError
+from ..protocol.constants import InfoFlag
 
 PROBE_TIMEOUT = 0.5
 BOARDS = {1: "host port (simulator)", 2: "STM32F405/407"}
@@ -88,19 +89,29 @@ def _hex(v) -> str | None:
 
 
 def probe(port: str, timeout: float = PROBE_TIMEOUT) -> dict | None:
-    """{"board", "layout_id", "cells"} when the device on port answers HELLO in time, else None."""
+    """{"board", "board_id", "layout_id", "cells", "mode"} when the device on port answers HELLO in
+    time, else None. A device in its bootloader is listed with mode "bootloader" and layout_id
+    None (it is no panel to stream to, so --port auto never picks it)."""
     from .session import NoAnswer, Session, WrongPanel
     from .transport import PortUnavailable, TransportGone, open_transport
 
     s = Session(lambda: open_transport(port), hello_timeout=timeout, reconnect=False)
     try:
         info = s.open()
-    except (PortUnavailable, NoAnswer, WrongPanel, TransportGone, OSError):
+        mode = "application"
+    except WrongPanel as exc:
+        if exc.info is None or not exc.info.flags & InfoFlag.IN_BOOTLOADER:
+            return None
+        info, mode = exc.info, "bootloader"
+    except (PortUnavailable, NoAnswer, TransportGone, OSError):
         return None
     finally:
         s._drop_transport()
-    return {"board": BOARDS.get(info.board_id, f"unknown ({info.board_id})"), "board_id": info.board_id,
-            "layout_id": f"{info.layout_id:08x}", "cells": info.cells_per_module * info.module_count}
+    board = BOARDS.get(info.board_id, f"unknown ({info.board_id})")
+    if mode == "bootloader":
+        return {"board": board, "board_id": info.board_id, "layout_id": None, "cells": None, "mode": mode}
+    return {"board": board, "board_id": info.board_id, "layout_id": f"{info.layout_id:08x}",
+            "cells": info.cells_per_module * info.module_count, "mode": mode}
 
 
 def discover(timeout: float = PROBE_TIMEOUT, extra: tuple = ()) -> list[dict]:
@@ -112,7 +123,7 @@ def discover(timeout: float = PROBE_TIMEOUT, extra: tuple = ()) -> list[dict]:
     with ThreadPoolExecutor(max_workers=max(1, min(16, len(todo)))) as pool:
         answers = list(pool.map(lambda p: probe(p["port"], timeout), todo))
     for p in ports:
-        p.update({"board": None, "board_id": None, "layout_id": None, "cells": None})
+        p.update({"board": None, "board_id": None, "layout_id": None, "cells": None, "mode": None})
     for p, a in zip(todo, answers):
         if a:
             p.update(a)

@@ -41,7 +41,12 @@ class NoAnswer(Exception):
 
 
 class WrongPanel(Exception):
-    """The panel answered, but it is not one this session can stream to (layout id, size, version)."""
+    """The panel answered, but it is not one this session can stream to (layout id, size, version,
+    or a probe that found a bootloader); `info` is its INFO when it sent one."""
+
+    def __init__(self, line: str, info: Info | None = None) -> None:
+        super().__init__(line)
+        self.info = info
 
 
 class InBootloader(RuntimeFailure):
@@ -172,7 +177,7 @@ class Session:
             why = "no valid application" if info.layout_id == 0 else "its application is not running"
             line = f"the panel on {t.name} is in its bootloader ({why}): flash firmware with latpanel flash"
             if self.layout_id is None and self.cells is None:
-                raise WrongPanel(line)  # a probe (latpanel ports): not a panel to stream to, nothing failed
+                raise WrongPanel(line, info)  # a probe (latpanel ports): not a panel to stream to, nothing failed
             raise InBootloader(line)
         panel_id = f"{info.layout_id:08x}"
         panel_cells = info.cells_per_module * info.module_count
