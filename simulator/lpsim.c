@@ -62,12 +62,7 @@ static void power_on(void)
 static void firmware_reset(void)
 {
     lp_host_drive_cut();
-    const uint64_t refreshes = s.vb.refreshes, incomplete = s.vb.incomplete;
-    const uint32_t violations = s.vb.violations;
-    vb_reset(&s.vb); /* registers cleared, the picture dark, no refresh in progress */
-    s.vb.refreshes = refreshes;
-    s.vb.incomplete = incomplete;
-    s.vb.violations = violations;
+    vb_outputs_off(&s.vb);
     s.current_frame_id = s.last_frame_id = -1;
 }
 

@@ -69,7 +69,7 @@ static void clear_refresh(virtual_board *vb)
     vb->seen_count = 0;
 }
 
-void vb_reset(virtual_board *vb)
+void vb_outputs_off(virtual_board *vb)
 {
     if (vb->rows == 0) {
         return;
@@ -83,10 +83,16 @@ void vb_reset(virtual_board *vb)
     vb->in_refresh = false;
     vb->refresh_start_ns = 0;
     memset(vb->perceived, 0, (size_t)vb->cells * vb->channels * sizeof *vb->perceived);
-    vb->refreshes = vb->incomplete = vb->last_refresh_ns = 0;
+    vb->last_refresh_ns = 0;
+    vb->ev_completed = vb->ev_started = false;
+}
+
+void vb_reset(virtual_board *vb)
+{
+    vb_outputs_off(vb);
+    vb->refreshes = vb->incomplete = 0;
     vb->violations = 0;
     vb->pulses = 0;
-    vb->ev_completed = vb->ev_started = false;
 }
 
 static bool lit_at(const virtual_board *vb, uint64_t t) { return t < vb->lit_until && vb->lit_from < vb->lit_until; }

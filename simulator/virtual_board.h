@@ -76,8 +76,11 @@ int vb_init(virtual_board *vb, uint32_t rows, uint32_t row_bits, uint32_t cells,
             uint32_t address_count, const int32_t *row_of_address, const int32_t *target);
 void vb_free(virtual_board *vb);
 
-/* Power-on: registers cleared, nothing addressed, no refresh yet, results cleared. */
+/* Power-on: vb_outputs_off, and the counts (refreshes, incomplete ones, violations) cleared. */
 void vb_reset(virtual_board *vb);
+/* The drive stops (a firmware reset): registers cleared, nothing addressed, no refresh in progress
+ * and none last, the picture dark; the counts are kept. */
+void vb_outputs_off(virtual_board *vb);
 
 /* The sink to hand to lp_host_drive_set_sink (its ctx is vb). */
 void vb_sink(virtual_board *vb, lp_host_drive_sink *out);
