@@ -323,7 +323,7 @@ def test_json_summary_shape(tmp_path, capsys, built):
 
 def test_the_bootloader_itself_refuses_an_update_for_another_board(tmp_path, built):
     """The device-side check, without the host's: UPDATE_BEGIN with a board-2 header -> WRONG_BOARD."""
-    from latpanel.flash.update import Client, Link, Refused, _header_bytes
+    from latpanel.flash.update import Client, Link, Refused
     from latpanel.protocol.messages import UpdateBegin
 
     f = tmp_path / "blank.flash"
@@ -334,7 +334,7 @@ def test_the_bootloader_itself_refuses_an_update_for_another_board(tmp_path, bui
         assert boot.flags & 2  # a blank board comes up in its bootloader
         other = read_image(write_image(built.payload, 2, built.layout_id, 0x000200, 0x08008000))
         with pytest.raises(Refused) as exc:
-            client.request(UpdateBegin(_header_bytes(other)), "UPDATE_BEGIN", 1.0, 2)
+            client.request(UpdateBegin(other.header), "UPDATE_BEGIN", 1.0, 2)
         assert exc.value.code == ErrorCode.WRONG_BOARD
     finally:
         port.close()

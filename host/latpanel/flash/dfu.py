@@ -20,7 +20,7 @@ from pathlib import Path
 
 from ..errors import RuntimeFailure, UserError
 from . import dfuse
-from .image import BOARD_STM32F4, HEADER_SIZE, MAGIC, read_image, version_text
+from .image import BOARD_STM32F4, MAGIC, read_image, version_text
 
 DEFAULT_VID, DEFAULT_PID = 0x0483, 0xDF11  # STMicroelectronics, "STM32 BOOTLOADER" (DfuSe)
 
@@ -122,7 +122,7 @@ def _load_inputs(image_path, bootloader_path):
                         "give one with --bootloader PATH")
     boot = _read_file(boot_path, "bootloader")
     _check_bootloader(boot, boot_path)
-    return image, raw[:HEADER_SIZE], boot
+    return image, image.header, boot
 
 
 # ---- the device

@@ -35,6 +35,14 @@ class FirmwareImage:
     header_crc: int
     payload: bytes
 
+    @property
+    def header(self) -> bytes:
+        """The 36 header bytes as in the file (what UPDATE_BEGIN carries and the record holds)."""
+        head = _HEAD.pack(MAGIC, self.format_version, self.header_size, self.board_id, self.flags, self.layout_id,
+                          self.firmware_version, self.payload_size, self.payload_crc, self.load_address)
+        assert zlib.crc32(head) == self.header_crc, "read_image checked this header"
+        return head + struct.pack("<I", self.header_crc)
+
 
 def version_text(version: int | None) -> str:
     """firmware_version (major << 16 | minor << 8 | patch, FIRMWARE_IMAGE.md) as "major.minor.patch";

@@ -326,11 +326,10 @@ class Updater:
             raise UserError(f"{self.name}: the payload is {img.payload_size} bytes, the application slot on "
                             f"{self.port_name} holds {slot.slot_size}")
         differ, same = sectors_to_write(img, slot.sectors)
-        header = _header_bytes(img)
         total = sum(min(s.size, img.payload_size - s.offset) for s in differ)
         t_write = self.clock()
         wire_before = self.link.bytes_written
-        self._request(UpdateBegin(header), "UPDATE_BEGIN", self.reply_timeout * 4)
+        self._request(UpdateBegin(img.header), "UPDATE_BEGIN", self.reply_timeout * 4)
         self.state = "updating"
         chunk = info.max_payload - FLASH_WRITE_OVERHEAD
         window = max(1, info.frame_buffers)
@@ -500,16 +499,6 @@ class Updater:
         if code == ErrorCode.FLASH_ERROR:
             return RuntimeFailure(f"{where}: the flash failed ({exc}); the device stays in its bootloader")
         return RuntimeFailure(f"{where}: {exc}")
-
-
-def _header_bytes(image: FirmwareImage) -> bytes:
-    import struct
-
-    head = struct.pack("<4sHHHHIIIII", b"LPFW", image.format_version, image.header_size, image.board_id,
-                       image.flags, image.layout_id, image.firmware_version, image.payload_size, image.payload_crc,
-                       image.load_address)
-    assert zlib.crc32(head) == image.header_crc, "read_image checked this header"
-    return head + struct.pack("<I", image.header_crc)
 
 
 def flash(port, image: FirmwareImage, **kwargs) -> dict:
