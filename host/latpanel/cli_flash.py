@@ -65,18 +65,10 @@ def load_image(path: str):
 
 
 def open_port(port: str, baud: int, write_timeout: float = 2.0):
-    import serial
-
-    from .cli_sim import _register_url_handler
+    from . import cli_port
     from .flash.update import READ_POLL_S
 
-    _register_url_handler()
-    try:
-        return serial.serial_for_url(port, baudrate=baud, timeout=READ_POLL_S, write_timeout=write_timeout)
-    except ValueError as exc:  # a malformed URL or setting
-        raise UserError(f"--port {port}: {exc}") from None
-    except (serial.SerialException, OSError) as exc:
-        raise RuntimeFailure(f"cannot open {port}: {exc}") from None
+    return cli_port.open_port(port, baud, timeout=READ_POLL_S, write_timeout=write_timeout)
 
 
 def probe(port: str, baud: int, timeout: float = PROBE_TIMEOUT):

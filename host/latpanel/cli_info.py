@@ -5,7 +5,7 @@ import json
 import time
 
 from .cli_types import positive
-from .errors import RuntimeFailure, UserError
+from .errors import RuntimeFailure
 from .flash.image import version_text
 
 DEFAULT_BAUD = 2_000_000  # the STM32F4 port's default (LP_STM32_BAUD); ignored by ptys and sockets
@@ -37,24 +37,17 @@ def register(groups) -> None:
 
 def query(port: str, timeout: float, baud: int = DEFAULT_BAUD):
     """(Info, Stats, Slot) from the device on port; RuntimeFailure when it does not answer in time.
-    An application answers STATS and no SLOT (slot None); a bootloader answers SLOT and refuses
-    GET_STATS with WRONG_MODE (stats None)."""
+    An application is asked for STATS (slot None), a bootloader for its SLOT (stats None)."""
     import serial
 
-    from .cli_sim import _register_url_handler
+    from .cli_port import open_port
     from .protocol import PROTOCOL_VERSION, StreamDecoder, decode_packet, wire
     from .protocol.constants import ErrorCode, InfoFlag, MsgType
     from .protocol.errors import ProtocolError
     from .protocol.framing import FrameError
     from .protocol.messages import GetSlot, GetStats, Hello, Info, Nak, Slot, Stats
 
-    _register_url_handler()
-    try:
-        link = serial.serial_for_url(port, baudrate=baud, timeout=0.05, write_timeout=timeout)
-    except ValueError as exc:  # a malformed URL or setting
-        raise UserError(f"--port {port}: {exc}") from None
-    except (serial.SerialException, OSError) as exc:
-        raise RuntimeFailure(f"cannot open {port}: {exc}") from None
+    link = open_port(port, baud, timeout=0.05, write_timeout=timeout)
     decoder = StreamDecoder(1024)  # SPEC: hosts accept device packets up to 1024 payload bytes
     info = stats = slot = None
     seq = 0
