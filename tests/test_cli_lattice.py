@@ -2,13 +2,16 @@
 import json
 import subprocess
 import sys
+from fractions import Fraction
 
 import pytest
 
 from latpanel import __version__
 from latpanel.cli import build_parser, main
 
-KEYS = {"n", "family", "aspect", "g", "a", "min_dist2", "min_dist", "hex_ratio", "covering_radius", "basis"}
+# the keys the README lists for `lattice search --json` (search adds "candidates", net "b" and "net_shift")
+KEYS = {"n", "family", "aspect", "g", "a", "min_dist2", "min_dist", "hex_ratio", "covering_radius",
+        "covering_radius2", "basis", "shift"}
 
 
 def run_json(capsys, *argv):
@@ -36,7 +39,9 @@ def test_search_general_rectangle_reduces_the_aspect(capsys):
 def test_net_json(capsys):
     r = run_json(capsys, "lattice", "net", "--base", "5", "--json")
     assert (r["b"], r["n"], r["a"]) == (5, 25, 7)
-    assert len(r["shift"]) == 2 and all(0 <= s < 5 for s in r["shift"])
+    assert len(r["net_shift"]) == 2 and all(0 <= s < 5 for s in r["net_shift"])
+    # the same shift in the format of `search` (exact fractions of the unit square): n * shift = net_shift
+    assert [Fraction(p, q) * 25 for p, q in r["shift"]] == r["net_shift"]
     assert KEYS <= r.keys()
 
 
@@ -70,9 +75,9 @@ def test_bad_input_is_one_line_and_exit_2(capsys, argv, needle):
     assert needle in err
 
 
-def test_unwritable_output_is_a_runtime_failure(capsys, tmp_path):
-    assert main(["lattice", "show", "-n", "32", "--a", "7", "-o", str(tmp_path / "no" / "such" / "x.png")]) == 1
-    assert "could not write" in capsys.readouterr().err
+def test_unwritable_output_is_refused_before_work(capsys):
+    assert main(["lattice", "show", "-n", "32", "--a", "7", "-o", "/proc/no/such/x.png"]) == 2
+    assert "cannot create the folder" in capsys.readouterr().err
 
 
 def every_subcommand(parser, prefix=()):

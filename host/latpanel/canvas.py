@@ -83,9 +83,6 @@ class Canvas:
         self.text_px(text, p[0], p[1], size, color, centred=True)
 
     def save(self, path) -> None:
-        import cv2
+        from .outputs import write_picture
 
-        if not cv2.imwrite(str(path), self.image):
-            from .errors import RuntimeFailure
-
-            raise RuntimeFailure(f"could not write {path}")
+        write_picture(path, self.image)

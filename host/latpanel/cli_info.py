@@ -24,14 +24,16 @@ def register(groups) -> None:
                     "in its bootloader shows the bootloader's version and the installed image (GET_SLOT) "
                     "instead of STATS. Exit 1 when there is no answer within the timeout.")
     info.add_argument("--port", required=True, metavar="PORT",
-                      help="serial port or pyserial URL, e.g. /dev/ttyUSB0, /dev/pts/3, socket://host:7000")
+                      help="serial port or pyserial URL, e.g. /dev/ttyUSB0, /dev/pts/3, socket://host:7000, or auto "
+                           "(the one device that answers: a panel or a bootloader)")
     info.add_argument("--baud", type=positive(int), default=DEFAULT_BAUD, metavar="BAUD",
                       help=f"UART baud rate (default {DEFAULT_BAUD})")
     info.add_argument("--timeout", type=positive(float), default=3.0, metavar="S",
                       help="seconds to wait for both answers (default 3)")
     info.add_argument("--json", action="store_true",
-                      help='print {"info": {...}, "mode": "application"|"bootloader", "stats": {...}|null[, '
-                           '"slot": {...}]} as JSON (layout_id as 8 hex digits, flags also decoded)')
+                      help='print {"port": ..., "info": {...}, "mode": "application"|"bootloader", "stats": {...}|null'
+                           '[, "slot": {...}]} as JSON (layout_id as 8 hex digits, firmware_version also as text in '
+                           'firmware_version_text, flags also decoded)')
     info.set_defaults(handler=_info)
 
 
@@ -121,6 +123,7 @@ def as_dict(info, stats, slot=None) -> dict:
 
     i = asdict(info)
     i["layout_id"] = f"{info.layout_id:08x}"
+    i["firmware_version_text"] = version_text(info.firmware_version)
     i["flags_decoded"] = flags_dict(info.flags)
     out = {"info": i, "mode": "bootloader" if info.flags & 2 else "application",
            "stats": None if stats is None else asdict(stats)}
@@ -197,6 +200,12 @@ def bootloader_text(port: str, info, slot) -> str:
 
 
 def _info(args) -> int:
-    info, stats, slot = query(args.port, args.timeout, args.baud)
-    print(json.dumps(as_dict(info, stats, slot), indent=2) if args.json else text(args.port, info, stats, slot))
+    port = args.port
+    if port == "auto":
+        from .stream.discovery import pick_any
+
+        port = pick_any(min(args.timeout, 1.0))
+    info, stats, slot = query(port, args.timeout, args.baud)
+    print(json.dumps({"port": port, **as_dict(info, stats, slot)}, indent=2) if args.json
+          else text(port, info, stats, slot))
     return 0

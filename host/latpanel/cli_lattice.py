@@ -6,9 +6,11 @@ from fractions import Fraction
 
 from .cli_types import positive
 from .errors import UserError
+from .outputs import MAX_PICTURE_PX, PICTURE, formats_text
 
 MAX_SEARCH_CELLS = 1 << 26  # the Korobov search holds n/2 int64 values per array: ~0.5 GB here
 MAX_NET_BASE = 128  # about 20 s here
+MIN_HEIGHT_PX = 100  # lattice show: 40 px margins around at least 20 px of lattice
 
 
 def parse_aspect(text: str):
@@ -69,8 +71,9 @@ def register(groups) -> None:
     p.add_argument("--aspect", default="1:1", metavar="W:H")
     p.add_argument("--shift", metavar="S1,S2", help="shift Delta, e.g. 1/64,1/64; default none")
     p.add_argument("--centred", action="store_true", help="shift so the points are centred")
-    p.add_argument("--height", type=positive(int), default=800, help="picture height in pixels")
-    p.add_argument("-o", "--output", required=True, metavar="FILE.png")
+    p.add_argument("--height", type=positive(int), default=800,
+                   help=f"picture height in pixels, {MIN_HEIGHT_PX} to {MAX_PICTURE_PX} (default 800)")
+    p.add_argument("-o", "--output", required=True, metavar="FILE.png", help=f"the picture: {formats_text(PICTURE)}")
     p.set_defaults(handler=cmd_show)
 
 
@@ -101,7 +104,7 @@ def _print(report: dict, as_json: bool) -> None:
         f"  reduced basis   {report['basis'][0]}, {report['basis'][1]}",
     ]
     if "b" in report:
-        lines.append(f"  (0,2,2)-net     base {report['b']}, shift n*Delta = {tuple(report['shift'])}")
+        lines.append(f"  (0,2,2)-net     base {report['b']}, shift n*Delta = {tuple(report['net_shift'])}")
     print("\n".join(lines))
 
 
@@ -132,7 +135,7 @@ def cmd_net(args) -> int:
         raise UserError(f"no shifted Korobov lattice with n = {args.base ** 2} is a (0,2,2)-net")
     shift = tuple(Fraction(s, result.n) for s in result.shift)
     report = Rank1Lattice(result.n, (1, result.a), shift=shift).report("korobov")
-    report.update(b=result.b, shift=list(result.shift))
+    report.update(b=result.b, net_shift=list(result.shift))  # n * shift, integers as in the paper's Table 1
     _print(report, args.json)
     return 0
 
@@ -140,8 +143,13 @@ def cmd_net(args) -> int:
 def cmd_show(args) -> int:
     from .lattice import Rank1Lattice, fibonacci
     from .lattice.draw import draw_lattice
+    from .outputs import check_output, check_picture_size
 
+    check_output(args.output, "-o", PICTURE)
     aspect = parse_aspect(args.aspect)
+    if args.height < MIN_HEIGHT_PX:
+        raise UserError(f"--height {args.height}: at least {MIN_HEIGHT_PX} px (the margins take 80)")
+    check_picture_size(args.height * aspect.w / aspect.h, args.height, f"--height {args.height}")
     if args.fibonacci:
         if args.cells or args.a is not None or args.g:
             raise UserError("--fibonacci K takes no --cells, --a or --g")

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from .cli_types import number, probability
 from .errors import RuntimeFailure, UserError
+from .outputs import PICTURE, formats_text
 
 
 def register(groups) -> None:
@@ -37,9 +38,11 @@ def register(groups) -> None:
                       help="stop after S seconds of virtual time (default: run until a signal)")
     out = sim.add_argument_group("outputs (written on exit)")
     out.add_argument("--snapshot", metavar="FILE.png",
-                     help="picture of the panel at physical scale, cells filled with the perceived colours")
+                     help="picture of the panel at physical scale, cells filled with the perceived colours "
+                          f"({formats_text(PICTURE)})")
     out.add_argument("--snapshot-every", type=number(int, positive=True), metavar="N",
-                     help="also a numbered picture every N refreshes (FILE-000N.png next to --snapshot)")
+                     help="also a picture every N refreshes, named by its refresh index R: FILE-RRRRRR.png "
+                          "next to --snapshot (6 digits, e.g. panel-000120.png)")
     out.add_argument("--video", metavar="FILE",
                      help="the whole run as a video: .mp4 (mp4v), .avi (MJPG), or animated .png/.webp")
     out.add_argument("--video-fps", type=number(float, positive=True), default=30.0, metavar="FPS",
@@ -68,11 +71,24 @@ def _register_url_handler() -> None:
 def _sim(args) -> int:
     from .layout.load import load_layout
 
+    from .outputs import PICTURE, VIDEO, check_output, check_picture_size
+
     layout = load_layout(args.layout)  # UserError (exit 2) when missing or invalid
     if args.board_layout:
         load_layout(args.board_layout)
     if args.snapshot_every and not args.snapshot:
         raise UserError("--snapshot-every needs --snapshot FILE.png (the numbered files go next to it)")
+    # every output is checked before the run: a run's pictures are never lost at its end
+    if args.snapshot:
+        check_output(args.snapshot, "--snapshot", PICTURE)
+    if args.video:
+        check_output(args.video, "--video", VIDEO)
+    if args.record:
+        check_output(args.record, "--record", (".npz",))
+    if args.snapshot or args.video:
+        pw, ph = layout.panel_mm
+        k = 2 if args.beside_source else 1
+        check_picture_size(k * pw * args.scale, ph * args.scale, f"--scale {args.scale:g}")
     if args.flash_file:
         from .sim.engine import check_flash_file
 
@@ -90,6 +106,8 @@ def _sim(args) -> int:
     try:
         runner = SimRunner(args.layout, config, board_layout_path=args.board_layout, speed=args.speed,
                            tap_sent=1 if args.beside_source else False, flash_file=args.flash_file)
+    except ValueError as exc:  # a board that does not fit the firmware (--board-layout)
+        raise UserError(f"--board-layout: {exc}") from None
     except (OSError, RuntimeError) as exc:
         raise RuntimeFailure(f"cannot start the simulator: {exc}") from None
     recorder = video = None

@@ -108,5 +108,5 @@ class Rank1Lattice:
             "covering_radius": self.covering_radius,
             "covering_radius2": [r2.numerator, r2.denominator],
             "basis": [list(self.basis[0]), list(self.basis[1])],
-            "shift": [str(s) for s in self.shift],
+            "shift": [[s.numerator, s.denominator] for s in self.shift],  # exact, like covering_radius2
         }

@@ -5,6 +5,24 @@ from .model import Layout
 from .points import shift_fractions
 
 
+MIN_HEX_RATIO = 0.9  # every searched power of two from 2 to 65536 cells reaches 0.93 or more
+MIN_BRIGHTNESS = 0.1  # a budget that lets full white reach less than this is almost surely a mistake
+
+
+def warnings(layout: Layout) -> list[str]:
+    """What is valid but probably not what the designer meant, one line each."""
+    out = []
+    white, budget = layout.full_white_ma, layout.budget_ma
+    if white > 0 and budget / white < MIN_BRIGHTNESS:
+        out.append(f"power.budget_ma: {budget} mA lets full white ({white} mA) reach only "
+                   f"{100 * budget / white:.1f} % brightness; the firmware's power limiter will keep the panel dim")
+    ratio = layout.lattice.hex_ratio
+    if ratio < MIN_HEX_RATIO:
+        out.append(f"module.lattice.g: the minimum distance is {ratio:.3f} of a hexagonal lattice's (below "
+                   f"{MIN_HEX_RATIO}): cells are far from hexagonal; `latpanel lattice search` finds a better g")
+    return out
+
+
 def summary(layout: Layout) -> dict:
     lat = layout.lattice
     return {
@@ -27,6 +45,7 @@ def summary(layout: Layout) -> dict:
         "hex_ratio": lat.hex_ratio,
         "full_white_ma": layout.full_white_ma,
         "budget_ma": layout.budget_ma,
+        "warnings": warnings(layout),
     }
 
 
@@ -57,5 +76,6 @@ def text(layout: Layout) -> str:
                  f"map {demux}"),
         ("full white", power),
     ]
+    rows += [("warning", w) for w in warnings(layout)]
     width = max(len(k) for k, _ in rows)
     return f"{layout.source}: ok\n" + "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)

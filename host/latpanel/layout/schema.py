@@ -89,3 +89,14 @@ def schema_problems(document) -> list[str]:
 
 def _sort_key(part):
     return (0, part, "") if isinstance(part, int) else (1, 0, part)
+
+
+def limit(*path: str, key: str = "maximum"):
+    """A bound the schema sets, e.g. limit("module", "cells") -> 65536: commands check their options
+    against the schema's own numbers before any work (`layout new` before its search)."""
+    node = json.loads(SCHEMA_PATH.read_text(encoding="utf-8"))
+    for name in path:
+        node = node["properties"][name]
+    if node.get("type") == "array":
+        node = node["items"]
+    return node[key]

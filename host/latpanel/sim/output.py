@@ -98,13 +98,10 @@ def beside(*images: np.ndarray, gap: int = GAP_PX, labels=None) -> np.ndarray:
 
 
 def write_png(path, image: np.ndarray) -> None:
-    import cv2
+    """The picture as PNG or JPEG by its name (latpanel.outputs: whole or not at all)."""
+    from ..outputs import write_picture
 
-    from ..errors import RuntimeFailure
-
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(path), image):
-        raise RuntimeFailure(f"could not write {path}")
+    write_picture(path, image)
 
 
 class Recorder:
@@ -138,9 +135,13 @@ class Recorder:
                 "refresh": np.array(self.refresh, np.int64), "t_ns": np.array(self.t_ns, np.int64)}
 
     def save(self, path) -> None:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        with open(path, "wb") as f:  # np.savez_compressed would append .npz to other names
-            np.savez_compressed(f, **self.arrays())
+        import io
+
+        from ..outputs import write_bytes
+
+        buf = io.BytesIO()  # np.savez_compressed would append .npz to other names
+        np.savez_compressed(buf, **self.arrays())
+        write_bytes(path, buf.getvalue())
 
 
 class Pictures:

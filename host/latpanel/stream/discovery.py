@@ -142,3 +142,16 @@ def pick(layout_id: str, timeout: float = PROBE_TIMEOUT, ports: list[dict] | Non
         raise UserError(f"--port auto: no panel with layout id {layout_id} answered{seen}")
     raise UserError(f"--port auto: {len(match)} panels have layout id {layout_id} ({', '.join(match)}); "
                     f"choose one with --port")
+
+
+def pick_any(timeout: float = PROBE_TIMEOUT, ports: list[dict] | None = None) -> str:
+    """--port auto for commands that take any device (latpanel info): the one port whose device
+    answered, panel or bootloader; UserError for none or several."""
+    ports = discover(timeout) if ports is None else ports
+    match = [p for p in ports if p.get("board_id") is not None]
+    if len(match) == 1:
+        return match[0]["port"]
+    if not match:
+        raise UserError("--port auto: no device answered (latpanel ports lists what there is)")
+    raise UserError(f"--port auto: {len(match)} devices answered ({', '.join(p['port'] for p in match)}); "
+                    f"choose one with --port")

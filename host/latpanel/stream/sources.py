@@ -25,6 +25,8 @@ import numpy as np
 from ..errors import UserError
 
 PATTERNS = ("bars", "gradient", "checkerboard", "zoneplate", "walk", "solid:RRGGBB")
+MAX_RAW_SIDE = 16384  # raw stdin frames: the resampler's operator grows with the pixels, and a
+MAX_RAW_PIXELS = 8192 * 8192  # frame buffer of 100000 x 100000 would be 30 GB
 PATTERN_SIZE = 512  # image patterns are drawn at this height (zoneplate: 2048, see below)
 ZONEPLATE_SIZE = 2048  # its highest frequency, 1600 * 2 * sqrt(2) / (2 pi) = 720 cycles per unit,
 # stays below this raster's Nyquist limit (1024), so the picture itself does not alias
@@ -326,4 +328,7 @@ def parse_size(text: str) -> tuple[int, int]:
         raise UserError(f"--size {text}: expected WxH, e.g. 64x32") from None
     if w <= 0 or h <= 0:
         raise UserError(f"--size {text}: width and height must be positive")
+    if max(w, h) > MAX_RAW_SIDE or w * h > MAX_RAW_PIXELS:
+        raise UserError(f"--size {text}: raw frames are at most {MAX_RAW_SIDE} px a side and {MAX_RAW_PIXELS} "
+                        f"pixels (8192 x 8192)")
     return w, h
