@@ -67,8 +67,10 @@ FW_LPFW := $(FW_OUT)/latpanel.lpfw
 .PHONY: firmware
 
 # The inputs are checked, and lp_layout.h regenerated, before anything is built: one clear line
-# for each way they can be wrong. The header is replaced only when it changed, so an unchanged
-# layout rebuilds nothing.
+# for each way they can be wrong, a layout too large for the board's flash or RAM included
+# (`latpanel layout check --board`, host/latpanel/layout/board_budget.py: its estimate, printed as
+# SIZE; the linker's figures follow at the end). The header is replaced only when it changed, so
+# an unchanged layout rebuilds nothing.
 firmware: setup
 	@case " $(FW_BOARDS) " in *" $(BOARD) "*) ;; \
 	  *) echo "make firmware: unknown BOARD '$(BOARD)' (one of: $(FW_BOARDS))" >&2; exit 1;; esac
@@ -80,6 +82,14 @@ firmware: setup
 	  echo "make firmware: $(LAYOUT) is not a valid layout: $$(echo "$$err" | head -n 1 | sed 's/^latpanel: error: //')" >&2; \
 	  exit 1; \
 	fi
+	@if ! out=$$($(LATPANEL) layout check "$(LAYOUT)" --board $(BOARD) 2>&1); then \
+	  rm -f $(FW_HEADER).tmp; rmdir $(FW_OUT) 2>/dev/null; \
+	  msg=$$(echo "$$out" | sed -n 's/^latpanel: error: //p' | head -n 1); \
+	  echo "make firmware: $${msg:-$$(echo "$$out" | tail -n 1)}" >&2; \
+	  exit 1; \
+	fi; \
+	echo "$$out" | sed -n 's/^latpanel: warning: /make firmware: warning: /p' >&2; \
+	echo "  SIZE $$(echo "$$out" | tail -n 1)"
 	@if cmp -s $(FW_HEADER).tmp $(FW_HEADER); then rm -f $(FW_HEADER).tmp; \
 	else mv $(FW_HEADER).tmp $(FW_HEADER); echo "  GEN  $(FW_HEADER)"; fi
 	@$(MAKE) --no-print-directory fw-image BOARD=$(BOARD) LAYOUT=$(LAYOUT)

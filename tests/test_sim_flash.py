@@ -381,3 +381,34 @@ def test_copies_of_a_flash_file_are_independent_boards(updated, tmp_path):
     shutil.copyfile(updated, copy)
     with SimPanel(QUAD, flash_file=updated) as a, SimPanel(QUAD, flash_file=copy) as b:
         assert not a.in_bootloader and not b.in_bootloader
+
+
+def test_flash_force_of_another_layouts_image_is_reported_by_info(updated, image, tmp_path):
+    """`latpanel flash --force` of an image for hex256 onto the quad1024 simulator with a flash file:
+    `latpanel info` then reports the image's layout id, as a board booted from that image would.
+    The simulator still runs its built-in quad1024 program, so INFO's cells stay quad1024's and the
+    panel keeps driving quad1024's wiring: only the id (and version) come from the record."""
+    import json
+
+    from latpanel.layout import load_layout
+
+    hex_id = load_layout(str(ROOT / "hw_layouts" / "hex256.json")).layout_id
+    img = read_image(image)
+    assert f"{img.layout_id:08x}" != hex_id
+    other = tmp_path / "hex256.lpfw"
+    other.write_bytes(write_image(img.payload, img.board_id, int(hex_id, 16), img.firmware_version, img.load_address))
+    port = f"sim://{QUAD}?speed=0&flash={updated}"
+
+    def latpanel(*args):
+        return subprocess.run([sys.executable, "-m", "latpanel", *args], cwd=ROOT, capture_output=True, text=True,
+                              timeout=120)
+
+    refused = latpanel("flash", str(other), "--port", port)
+    assert refused.returncode == 2 and "--force" in refused.stderr
+    forced = latpanel("flash", str(other), "--port", port, "--force")
+    assert forced.returncode == 0, forced.stderr
+    info = latpanel("info", "--port", port, "--json")
+    assert info.returncode == 0, info.stderr
+    reported = json.loads(info.stdout)
+    assert reported["mode"] == "application" and reported["info"]["layout_id"] == hex_id
+    assert reported["info"]["cells_per_module"] * reported["info"]["module_count"] == 1024  # the simulator's own

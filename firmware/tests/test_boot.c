@@ -1275,22 +1275,26 @@ static void app_info(void)
     info = hello();
     CHECK(info.flags == 1 && info.firmware_version == LP_FIRMWARE_VERSION);
     CHECK(info.frame_buffers == LP_FRAME_BUFFERS && info.layout_id == LP_LAYOUT_ID); /* the application's own */
-    /* A valid record: its version, read once at init. */
+    /* A valid record: its version and layout id (an image built for another layout here), read
+     * once at init. */
+    const uint32_t other_layout = LP_LAYOUT_ID ^ 0x5A5A5A5Au;
     make_image(&img_a, 70000, 0x0A0B0C, 15);
+    img_a.f.layout_id = other_layout;
+    write_header(img_a.header, &img_a.f);
     CHECK(img_a.f.firmware_version != LP_FIRMWARE_VERSION);
     install_direct(&img_a);
     info = hello();
-    CHECK(info.firmware_version == LP_FIRMWARE_VERSION); /* not re-read per HELLO */
+    CHECK(info.firmware_version == LP_FIRMWARE_VERSION && info.layout_id == LP_LAYOUT_ID); /* not re-read */
     start_application(1);
     info = hello();
-    CHECK(info.firmware_version == 0x0A0B0C && info.flags == 1);
+    CHECK(info.firmware_version == 0x0A0B0C && info.layout_id == other_layout && info.flags == 1);
     clear_a_bit(slot_at() + 123);
     info = hello();
-    CHECK(info.firmware_version == 0x0A0B0C); /* still what it was booted from */
-    /* An invalid record at init: the built-in version. */
+    CHECK(info.firmware_version == 0x0A0B0C && info.layout_id == other_layout); /* what it was booted from */
+    /* An invalid record at init: the built-in version and layout id. */
     start_application(1);
     info = hello();
-    CHECK(info.firmware_version == LP_FIRMWARE_VERSION);
+    CHECK(info.firmware_version == LP_FIRMWARE_VERSION && info.layout_id == LP_LAYOUT_ID);
     lp_host_set_has_bootloader(-1);
 }
 

@@ -47,9 +47,12 @@ typedef struct {
 
     uint8_t brightness; /* for STATS; lp_display_status does not carry it */
 
-    /* INFO.firmware_version: the record's when the slot held a valid image at init (we were
-     * booted from it), else the built-in one. Once at init: the slot's CRC takes milliseconds. */
+    /* INFO.firmware_version and layout_id: the record's when the slot held a valid image at init
+     * (we were booted from it), else the built-in ones. Once at init: the slot's CRC takes
+     * milliseconds. On a board the record's layout id is the image's own; the simulator runs its
+     * built-in program whatever the record holds, and so reports what a board would. */
     uint32_t firmware_version;
+    uint32_t layout_id;
 } lp_device;
 
 static lp_device dev;
@@ -194,7 +197,7 @@ static void on_hello(const lp_packet *pk, const lp_msg_hello *h)
     m.info.flags = (uint8_t)(LP_DEVICE_INFO_FLAGS | (lp_port_has_bootloader() ? LP_INFO_FLAG_BOOTLOADER_PRESENT : 0u));
     m.info.board_id = lp_port_board_id();
     m.info.firmware_version = dev.firmware_version;
-    m.info.layout_id = LP_LAYOUT_ID;
+    m.info.layout_id = dev.layout_id;
     m.info.cells_per_module = LP_CELLS_PER_MODULE;
     m.info.module_count = (uint16_t)LP_MODULE_COUNT;
     m.info.max_payload = (uint16_t)LP_DEVICE_MAX_PAYLOAD;
@@ -450,8 +453,9 @@ void lp_device_init(void)
     lp_display_get_status(&st);
     dev.shown_seen = st.frames_shown;
     lp_image_header record;
-    dev.firmware_version = lp_image_slot_state(&record) == LP_IMAGE_VALID ? record.firmware_version
-                                                                          : LP_FIRMWARE_VERSION;
+    const bool booted_from_slot = lp_image_slot_state(&record) == LP_IMAGE_VALID;
+    dev.firmware_version = booted_from_slot ? record.firmware_version : LP_FIRMWARE_VERSION;
+    dev.layout_id = booted_from_slot ? record.layout_id : LP_LAYOUT_ID;
     /* Boot flush (SPEC 1): whatever a reset cut short on the wire ends here, not in our first reply. */
     static const uint8_t zero = 0;
     dev.tx_flush = lp_port_link_write(&zero, 1) != 1;

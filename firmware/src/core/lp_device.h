@@ -42,7 +42,8 @@ _Static_assert(LP_DEVICE_MAX_PAYLOAD >= 64u && LP_DEVICE_MAX_PAYLOAD <= 1024u,
 #define LP_STATS_FLAG_TEST_PATTERN 0x08u
 
 /* Resets all protocol state, reads the installed image's record for INFO.firmware_version and
- * writes the boot flush 0x00. The display is initialised first (lp_core_init does both). */
+ * INFO.layout_id, and writes the boot flush 0x00. The display is initialised first (lp_core_init
+ * does both). */
 void lp_device_init(void);
 
 /* Feeds received link bytes; complete packets are handled and answered at once. */
