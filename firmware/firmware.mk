@@ -77,21 +77,21 @@ firmware: setup
 	@test -f "$(LAYOUT)" || { echo "make firmware: layout file '$(LAYOUT)' not found" >&2; exit 1; }
 	@test -n "$(FW_PORT_SRC)" || { echo "make firmware: no port sources in firmware/ports/$(BOARD)/" >&2; exit 1; }
 	@mkdir -p $(FW_OUT)
-	@if ! err=$$($(LATPANEL) layout export "$(LAYOUT)" --format c -o $(FW_HEADER).tmp 2>&1 >/dev/null); then \
-	  rm -f $(FW_HEADER).tmp; rmdir $(FW_OUT) 2>/dev/null; \
+	@if ! err=$$($(LATPANEL) layout export "$(LAYOUT)" --format c -o $(FW_HEADER:.h=.new.h) 2>&1 >/dev/null); then \
+	  rm -f $(FW_HEADER:.h=.new.h); rmdir $(FW_OUT) 2>/dev/null; \
 	  echo "make firmware: $(LAYOUT) is not a valid layout: $$(echo "$$err" | head -n 1 | sed 's/^latpanel: error: //')" >&2; \
 	  exit 1; \
 	fi
 	@if ! out=$$($(LATPANEL) layout check "$(LAYOUT)" --board $(BOARD) 2>&1); then \
-	  rm -f $(FW_HEADER).tmp; rmdir $(FW_OUT) 2>/dev/null; \
+	  rm -f $(FW_HEADER:.h=.new.h); rmdir $(FW_OUT) 2>/dev/null; \
 	  msg=$$(echo "$$out" | sed -n 's/^latpanel: error: //p' | head -n 1); \
 	  echo "make firmware: $${msg:-$$(echo "$$out" | tail -n 1)}" >&2; \
 	  exit 1; \
 	fi; \
 	echo "$$out" | sed -n 's/^latpanel: warning: /make firmware: warning: /p' >&2; \
 	echo "  SIZE $$(echo "$$out" | tail -n 1)"
-	@if cmp -s $(FW_HEADER).tmp $(FW_HEADER); then rm -f $(FW_HEADER).tmp; \
-	else mv $(FW_HEADER).tmp $(FW_HEADER); echo "  GEN  $(FW_HEADER)"; fi
+	@if cmp -s $(FW_HEADER:.h=.new.h) $(FW_HEADER); then rm -f $(FW_HEADER:.h=.new.h); \
+	else mv $(FW_HEADER:.h=.new.h) $(FW_HEADER); echo "  GEN  $(FW_HEADER)"; fi
 	@$(MAKE) --no-print-directory fw-image BOARD=$(BOARD) LAYOUT=$(LAYOUT)
 
 $(FW_HEADER):

@@ -22,13 +22,13 @@ SIM_CFLAGS := -fPIC -O2 -std=c11 -Wall -Wextra -Werror
 sim-lib: setup
 	@test -f "$(SIM_LAYOUT)" || { echo "make sim-lib: layout file '$(SIM_LAYOUT)' not found" >&2; exit 1; }
 	@mkdir -p $(SIM_OUT)
-	@if ! err=$$($(LATPANEL) layout export "$(SIM_LAYOUT)" --format c -o $(SIM_HEADER).tmp 2>&1 >/dev/null); then \
-	  rm -f $(SIM_HEADER).tmp; rmdir $(SIM_OUT) 2>/dev/null; \
+	@if ! err=$$($(LATPANEL) layout export "$(SIM_LAYOUT)" --format c -o $(SIM_HEADER:.h=.new.h) 2>&1 >/dev/null); then \
+	  rm -f $(SIM_HEADER:.h=.new.h); rmdir $(SIM_OUT) 2>/dev/null; \
 	  echo "make sim-lib: $(SIM_LAYOUT) is not a valid layout: $$(echo "$$err" | head -n 1 | sed 's/^latpanel: error: //')" >&2; \
 	  exit 1; \
 	fi
-	@if cmp -s $(SIM_HEADER).tmp $(SIM_HEADER); then rm -f $(SIM_HEADER).tmp; \
-	else mv $(SIM_HEADER).tmp $(SIM_HEADER); echo "  GEN  $(SIM_HEADER)"; fi
+	@if cmp -s $(SIM_HEADER:.h=.new.h) $(SIM_HEADER); then rm -f $(SIM_HEADER:.h=.new.h); \
+	else mv $(SIM_HEADER:.h=.new.h) $(SIM_HEADER); echo "  GEN  $(SIM_HEADER)"; fi
 	@$(MAKE) --no-print-directory sim-so LAYOUT=$(SIM_LAYOUT)
 
 sim-so: $(SIM_LIB)

@@ -13,7 +13,12 @@ TINY = {"lattice_search.py": ["--cells", "256", "--general-cells", "64"],
         "firmware.py": ["--iterations", "1", "--layout", "hex256"],
         "simulator.py": ["--sizes", "256", "--frames", "3"],
         "stream.py": ["--layout", "hex256", "--seconds", "0.3"],
-        "flash.py": ["--layout", "hex256", "--repeat", "1"]}
+        "stream_start.py": ["--width", "64", "--height", "36", "--big-cells", "64", "--repeat", "1"],
+        "lattice_net.py": ["--base", "8"],
+        "flash.py": ["--layout", "hex256", "--repeat", "1"],
+        "layout_outputs.py": ["--cells", "256", "--modules", "1x1", "--module-size", "160x160", "--repeat", "1"],
+        # QEMU booting the STM32F4 firmware, built in a private temporary directory: about 7 s
+        "qemu_stream.py": ["--layouts", "hex256", "--seconds", "2", "--fresh-build"]}
 
 
 def test_every_benchmark_has_a_smoke_size():
@@ -30,3 +35,4 @@ def test_benchmark_prints_figure_reference_and_ratio(script):
         assert set(r) == {"name", "value", "unit", "reference", "reference_value", "ratio"}
         assert r["value"] > 0 and r["reference_value"] > 0
         assert r["ratio"] > 0
+

@@ -88,6 +88,41 @@ def test_layout_check_warns_on_a_starved_budget_and_a_far_from_hexagonal_lattice
     assert ("warning" in text) == bool(warnings)
 
 
+def _packages_overlap_brute_force(doc, pw, ph) -> bool:
+    """Any two LEDs of a module (on the torus, as modules tile) whose pw x ph boxes overlap."""
+    import numpy as np
+
+    n = doc["module"]["cells"]
+    (g1, g2), (w, h) = doc["module"]["lattice"]["g"], doc["module"]["size_mm"]
+    i = np.arange(n)
+    x, y = (i * g1 % n) * w / n, (i * g2 % n) * h / n
+    dx, dy = np.abs(x[1:] - x[0]), np.abs(y[1:] - y[0])  # from LED 0: the lattice looks the same from each
+    dx, dy = np.minimum(dx, w - dx), np.minimum(dy, h - dy)
+    return bool(((dx < pw) & (dy < ph)).any())
+
+
+@pytest.mark.parametrize("package", [(2, 2), (5.7, 8.7), (5.6, 8.8), (5.7, 8.8), (8.7, 8.7), (8.8, 8.8), (11, 1),
+                                     (1, 11), (10.5, 10.5)])
+def test_layout_check_warns_when_led_packages_would_overlap(capsys, tmp_path, package):
+    doc = json.loads(HEX256.read_text())
+    doc["led"]["package_mm"] = list(package)
+    path = tmp_path / "l.json"
+    path.write_text(json.dumps(doc))
+    assert main(["layout", "check", str(path), "--json"]) == 0
+    warned = any(w.startswith("led.package_mm") for w in json.loads(capsys.readouterr().out)["warnings"])
+    assert warned == _packages_overlap_brute_force(doc, *package)
+
+
+def test_layout_check_warns_on_leds_closer_than_any_package(capsys, tmp_path):
+    doc = json.loads(HEX256.read_text())
+    del doc["led"]
+    doc["module"]["size_mm"] = [8, 8]  # 256 LEDs, 0.52 mm apart
+    path = tmp_path / "l.json"
+    path.write_text(json.dumps(doc))
+    assert main(["layout", "check", str(path), "--json"]) == 0
+    assert any(w.startswith("module.size_mm") for w in json.loads(capsys.readouterr().out)["warnings"])
+
+
 def test_the_readme_lists_the_keys_lattice_search_prints(capsys):
     readme = (ROOT / "README.md").read_text()
     paragraph = readme[readme.index("JSON keys:"):]

@@ -141,7 +141,7 @@ def area(poly):
 @pytest.mark.parametrize("name", sorted(LAYOUTS))
 def test_svg_diffuser_cuts_each_edge_once_and_its_cells_tile_the_panel(name, tmp_path, capsys):
     out = tmp_path / "d.svg"
-    assert main(["layout", "export", LAYOUTS[name], "--format", "svg", "-o", str(out)]) == 0
+    assert main(["layout", "export", LAYOUTS[name], "--format", "svg", "--style", "outlines", "-o", str(out)]) == 0
     root = ET.parse(out).getroot()
     layout = load_layout(LAYOUTS[name])
     pw, ph = layout.panel_mm
@@ -181,31 +181,45 @@ def contains(face, p):
 
 @pytest.mark.parametrize("name,scale", [("hex256", 4.0), ("rect512", 2.5), ("quad1024", 1.0)])
 def test_show_writes_a_png_at_physical_scale(name, scale, tmp_path, capsys):
+    """The panel is drawn at scale px/mm; margin and legend (tests/test_layout_show.py) come on top."""
     import cv2
+    from latpanel.layout.draw import plan
 
     out = tmp_path / "panel.png"
     assert main(["layout", "show", LAYOUTS[name], "-o", str(out), "--scale", str(scale)]) == 0
     image = cv2.imread(str(out))
-    pw, ph = load_layout(LAYOUTS[name]).panel_mm
-    assert image.shape == (round(ph * scale), round(pw * scale), 3)
+    layout = load_layout(LAYOUTS[name])
+    pw, ph = layout.panel_mm
+    drawn = plan(layout, scale)
+    assert (drawn.panel.w, drawn.panel.h) == (round(pw * scale), round(ph * scale))
+    assert image.shape == (drawn.height, drawn.width, 3)
+    assert image.shape[0] > drawn.panel.y + drawn.panel.h and image.shape[1] >= drawn.panel.x + drawn.panel.w
     assert image.std() > 20  # a drawing, not a blank
     plain = tmp_path / "plain.png"
     assert main(["layout", "show", LAYOUTS[name], "-o", str(plain), "--scale", str(scale), "--no-indices"]) == 0
-    assert (cv2.imread(str(plain)) != image).any()
+    other = cv2.imread(str(plain))
+    assert other.shape != image.shape or (other != image).any()
 
 
 @pytest.mark.parametrize("argv", [
-    ["export", str(ROOT / "tests/layouts_invalid/address_bits.json"), "--format", "c", "-o", "{out}"],
-    ["show", str(ROOT / "tests/layouts_invalid/syntax_error.json"), "-o", "{out}"],
+    ["export", str(ROOT / "tests/layouts_invalid/address_bits.json"), "--format", "c", "-o", "{out}.h"],
+    ["show", str(ROOT / "tests/layouts_invalid/syntax_error.json"), "-o", "{out}.png"],
 ])
 def test_invalid_input_is_reported_like_check(argv, tmp_path, capsys):
-    out = tmp_path / "out.png"
+    out = tmp_path / "out"
     assert main(["layout"] + [a.format(out=out) for a in argv]) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"latpanel: error: {argv[1]}") and "Traceback" not in err
-    assert not out.exists()
+    assert not list(tmp_path.iterdir())
 
 
-def test_unwritable_output_is_a_runtime_failure(tmp_path, capsys):
-    assert main(["layout", "export", LAYOUTS["hex256"], "--format", "csv", "-o", str(tmp_path / "no" / "x.csv")]) == 1
-    assert "cannot write" in capsys.readouterr().err
+def test_a_missing_output_folder_is_created(tmp_path, capsys):
+    out = tmp_path / "no" / "x.csv"
+    assert main(["layout", "export", LAYOUTS["hex256"], "--format", "csv", "-o", str(out)]) == 0
+    assert out.read_text().startswith("designator,")
+
+
+def test_a_folder_as_output_is_refused_before_work(tmp_path, capsys):
+    assert main(["layout", "export", LAYOUTS["hex256"], "--format", "svg", "-o", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("latpanel: error: -o ") and "folder" in err and err.count("\n") == 1

@@ -67,7 +67,7 @@ def test_new_refuses_to_overwrite(tmp_path, capsys):
     out.write_text("keep me")
     argv = ["layout", "new", "x", "--cells", "16", "--modules", "1x1", "--module-size", "40x40", "-o", str(out)]
     assert main(argv) == 2
-    assert capsys.readouterr().err == f"latpanel: error: {out} exists; use --force to overwrite it\n"
+    assert capsys.readouterr().err == f"latpanel: error: -o {out}: exists; use --force to overwrite it\n"
     assert out.read_text() == "keep me"
     assert main(argv + ["--force"]) == 0
     assert load_layout(str(out)).cells == 16
@@ -80,7 +80,7 @@ def test_new_default_path_is_the_name_in_the_cwd(tmp_path, monkeypatch, capsys):
 
 
 @pytest.mark.parametrize("extra,needle", [
-    (["--cells", "300"], "--cells: 300 is not a power of two"),
+    (["--cells", "300"], "--cells 300: expected a power of two from 2 to 65536"),
     (["--cells", "64", "--scan-lines", "3"], "--scan-lines: 3 is not a power of two"),
     (["--cells", "64", "--modules", "3x1", "--addressing", "select"], "3 modules is not a power of two"),
     (["--cells", "64", "--modules", "2y2"], "--modules"),

@@ -126,9 +126,11 @@ def cmd_net(args) -> int:
     if args.base < 2:
         raise UserError(f"--base {args.base}: a net needs base 2 or more")
     if args.base > MAX_NET_BASE:
-        raise UserError(f"--base {args.base}: limited to {MAX_NET_BASE} (the search is O(b^3) per candidate)")
+        raise UserError(f"--base {args.base}: limited to {MAX_NET_BASE} (the search is O(b^2) for each of "
+                        "up to b^2/2 candidates)")
     from .progress import Progress
 
+    # one bar: the b^2 minimum distances, then the candidates (it jumps to the end at the first net)
     with Progress(f"(0,2,2)-net search b={args.base}") as progress:
         result = net_search(args.base, progress)
     if result is None:

@@ -6,10 +6,10 @@ import json
 import re
 import sys
 
-from .errors import RuntimeFailure, UserError
+from .errors import UserError
+from .outputs import PICTURE, formats_text
 
-EXPORT_FORMATS = ("c", "csv", "svg")
-MAX_IMAGE_PX = 16384
+EXPORT_FORMATS = {"c": ".h", "csv": ".csv", "kicad-pos": ".pos", "jlcpcb-cpl": ".csv", "svg": ".svg"}  # -o's extension
 
 
 def register(groups) -> None:
@@ -23,6 +23,10 @@ def register(groups) -> None:
                                             "Every problem is reported, one line each; exit 2 if there are any.")
     check.add_argument("file", metavar="FILE")
     check.add_argument("--json", action="store_true", help="print the summary or the errors as JSON on stdout")
+    check.add_argument("--board", choices=("stm32f4", "host"),
+                       help="also state the flash and RAM the firmware for this layout needs on the board; exit 2 "
+                            "if it does not fit (stm32f4: 48 KB application flash, 128 KB RAM; over the 64 KB RAM "
+                            "goal is a warning; host: no limit)")
     check.set_defaults(handler=_check)
 
     new = commands.add_parser("new", help="search a lattice and write a new layout file",
@@ -49,21 +53,45 @@ def register(groups) -> None:
     new.add_argument("--force", action="store_true", help="overwrite an existing file")
     new.set_defaults(handler=_new)
 
-    show = commands.add_parser("show", help="draw the panel as a PNG at physical scale",
-                               description="Draw the panel's cells (coloured by scan line), LEDs, cell indices and "
-                                           "module borders as a PNG, scale pixels per mm, up is up.")
+    show = commands.add_parser("show", help="draw the panel as a picture at physical scale",
+                               description="Draw the panel at scale pixels per mm, up is up: cells coloured by scan "
+                                           "line, LEDs, cell indices (left out when the cells are too small for "
+                                           "them to be read), module borders, each module's place in the chain "
+                                           "order and arrows along it; below the panel a legend with the "
+                                           "scan-line colour key.")
     show.add_argument("file", metavar="FILE")
-    show.add_argument("-o", "--output", required=True, metavar="OUT.png")
+    show.add_argument("-o", "--output", required=True, metavar="OUT.png", help=f"the picture: {formats_text(PICTURE)}")
     show.add_argument("--scale", type=float, default=4.0, metavar="PX_PER_MM", help="pixels per mm (default 4)")
     show.add_argument("--no-indices", action="store_true", help="leave out the cell indices")
+    # the picture is the panel plus a margin and the legend: layout.draw.picture_size(layout, scale) is its size
     show.set_defaults(handler=_show)
 
-    export = commands.add_parser("export", help="write a C header, pick-and-place CSV or diffuser SVG",
-                                 description="c: C11 header for the firmware; csv: pick-and-place (mm, origin "
-                                             "bottom-left); svg: cell outlines for a laser-cut diffuser grid.")
+    export = commands.add_parser(
+        "export", help="write a C header, pick-and-place files or a diffuser SVG",
+        description="c: C11 header for the firmware. "
+                    "kicad-pos: KiCad footprint position file (.pos: Ref Val Package PosX PosY Rot Side) and "
+                    "jlcpcb-cpl: JLCPCB placement list (CSV: Designator, Mid X, Mid Y, Layer, Rotation), both for "
+                    "ONE module (the modules are identical boards): designators D1..Dn by lattice index, mm in the "
+                    "module's frame (origin at its bottom-left corner, y up), value and footprint from the "
+                    "layout's \"led\", which they need; a warning when a package would overhang the module edge. "
+                    "csv: every LED of the whole panel (LED1.., panel mm, origin bottom-left), for checking. "
+                    "svg: a laser-cut diffuser grid in mm: --style walls (default) is one piece, a hole per cell "
+                    "with walls and an outer frame; --style outlines cuts every cell free.")
     export.add_argument("file", metavar="FILE")
     export.add_argument("--format", required=True, choices=EXPORT_FORMATS)
-    export.add_argument("-o", "--output", required=True, metavar="OUT")
+    export.add_argument("-o", "--output", required=True, metavar="OUT",
+                        help="the file to write, named by its format: "
+                             + ", ".join(f"{ext} ({fmt})" for fmt, ext in EXPORT_FORMATS.items()))
+    export.add_argument("--style", choices=("walls", "outlines"),
+                        help="svg: walls (default): one piece, the cells are holes; outlines: each shared edge "
+                             "cut once, the cells come out loose")
+    export.add_argument("--wall", type=float, metavar="MM",
+                        help="svg walls: wall thickness between neighbouring cells (default 1)")
+    export.add_argument("--frame", type=float, metavar="MM",
+                        help="svg walls: material between the outer edge and the edge cells (default: the wall)")
+    export.add_argument("--kerf", type=float, metavar="MM",
+                        help="svg walls: the width the laser cuts away; paths are offset by half of it so the "
+                             "walls and frame come out as given (default 0: cut on the nominal outlines)")
     export.set_defaults(handler=_export)
 
 
@@ -106,18 +134,31 @@ def _check(args) -> int:
             print(json.dumps({"ok": False, "file": args.file, "errors": exc.lines}, indent=2))
             return exc.exit_status
         return _report_invalid(exc)
-    print(json.dumps(summary(layout), indent=2) if args.json else text(layout))
+    fit = None
+    if args.board is not None:
+        from .layout.board_budget import budget
+
+        fit = budget(layout, args.board)
+        if fit.over():
+            line = f"{args.file}: does not fit {args.board}: it needs " + "; ".join(fit.over())
+            if args.json:
+                print(json.dumps({"ok": False, "file": args.file, "errors": [line]}, indent=2))
+            else:
+                print(f"latpanel: error: {line}", file=sys.stderr)
+            return 2
+        for warning in fit.warnings():
+            print(f"latpanel: warning: {warning}", file=sys.stderr)
+    if args.json:
+        print(json.dumps({**summary(layout), **({"board": fit.as_json()} if fit else {})}, indent=2))
+    else:
+        print(text(layout) + (f"\n{fit.line()}" if fit else ""))
     return 0
 
 
-def _write(path: str, text: str, exclusive: bool = False) -> None:
-    try:
-        with open(path, "x" if exclusive else "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-    except FileExistsError:
-        raise UserError(f"{path} exists; use --force to overwrite it") from None
-    except OSError as exc:
-        raise RuntimeFailure(f"cannot write {path}: {exc.strerror}") from None
+def _write(path: str, text: str) -> None:
+    from .outputs import write_text
+
+    write_text(path, text)
 
 
 def _new(args) -> int:
@@ -126,10 +167,16 @@ def _new(args) -> int:
     from .layout.colours import default_color_order
     from .layout.jsonfmt import dumps
     from .layout.new import new_document
+    from .layout.schema import limit
+    from .outputs import check_output, write_text
     from .progress import Progress
 
-    if not is_power_of_two(args.cells) or args.cells < 2:
-        raise UserError(f"--cells: {args.cells} is not a power of two (at least 2)")
+    # the schema's limits first: a search for a layout the schema refuses would be wasted work
+    most_cells, most_modules = limit("module", "cells"), limit("modules", "grid")
+    if not is_power_of_two(args.cells) or not 2 <= args.cells <= most_cells:
+        raise UserError(f"--cells {args.cells}: expected a power of two from 2 to {most_cells}")
+    if max(args.modules) > most_modules:
+        raise UserError(f"--modules {args.modules[0]}x{args.modules[1]}: at most {most_modules} modules a side")
     if args.scan_lines is not None and not (is_power_of_two(args.scan_lines) and args.scan_lines <= args.cells):
         raise UserError(f"--scan-lines: {args.scan_lines} is not a power of two up to {args.cells}")
     count = args.modules[0] * args.modules[1]
@@ -140,6 +187,7 @@ def _new(args) -> int:
     if args.color_order is None and default_color_order(args.channels) is None:
         raise UserError(f"--color-order: no default for {args.channels} channels; name them, e.g. --color-order RG")
     path = args.output or f"{args.name}.json"
+    check_output(path, "-o", (".json",), exclusive=not args.force)
     with Progress("searching") as progress:
         doc = new_document(
             args.name, args.cells, args.modules, args.module_size, family=args.family, scan_lines=args.scan_lines,
@@ -150,26 +198,33 @@ def _new(args) -> int:
         layout = validate(doc, path)
     except LayoutInvalid as exc:
         raise UserError("these options give an invalid layout: " + "; ".join(exc.problems)) from None
-    _write(path, dumps(doc) + "\n", exclusive=not args.force)
+    write_text(path, dumps(doc) + "\n", exclusive=not args.force)
+    from .layout.report import warnings
+
+    for line in warnings(layout):
+        print(f"latpanel: warning: {path}: {line}", file=sys.stderr)
     print(f"{path}: layout id {layout.layout_id}")
     return 0
 
 
 def _show(args) -> int:
     from .layout import LayoutInvalid, load_layout
-    from .layout.draw import write_png
+    from .layout.draw import picture_size, write_png
+    from .outputs import PICTURE, check_output, check_picture_size
 
-    if not args.output.lower().endswith(".png"):
-        raise UserError(f"-o {args.output}: the picture is a PNG; name it .png")
+    check_output(args.output, "-o", PICTURE)
     if not args.scale > 0:
         raise UserError(f"--scale: {args.scale} must be positive")
     try:
         layout = load_layout(args.file)
     except LayoutInvalid as exc:
         return _report_invalid(exc)
-    width, height = (round(s * args.scale) for s in layout.panel_mm)
-    if max(width, height) > MAX_IMAGE_PX:
-        raise UserError(f"--scale {args.scale:g}: {width} x {height} px is larger than {MAX_IMAGE_PX} px")
+    pw, ph = layout.panel_mm
+    if min(pw, ph) * args.scale < 1:
+        raise UserError(f"--scale {args.scale:g}: the panel would be {pw * args.scale:.2g} x {ph * args.scale:.2g} px, "
+                        f"smaller than 1 px; raise --scale")
+    width, height = picture_size(layout, args.scale, not args.no_indices)
+    check_picture_size(width, height, f"--scale {args.scale:g}")
     write_png(layout, args.output, args.scale, indices=not args.no_indices)
     print(f"{args.output}: {width} x {height} px ({args.scale:g} px/mm)")
     return 0
@@ -177,17 +232,56 @@ def _show(args) -> int:
 
 def _export(args) -> int:
     from .layout import LayoutInvalid, load_layout
+    from .outputs import check_output
 
+    walls = _export_walls(args)
+    check_output(args.output, "-o", (EXPORT_FORMATS[args.format],))
     try:
         layout = load_layout(args.file)
     except LayoutInvalid as exc:
         return _report_invalid(exc)
     if args.format == "c":
-        from .layout.export_c import header as render
+        from .layout.export_c import header
+
+        text = header(layout)
     elif args.format == "csv":
-        from .layout.export_csv import pick_and_place as render
+        from .layout.export_csv import pick_and_place
+
+        text = pick_and_place(layout)
+    elif args.format in ("kicad-pos", "jlcpcb-cpl"):
+        from .layout.export_pnp import jlcpcb_cpl, kicad_pos, overhang_warning
+
+        text = kicad_pos(layout) if args.format == "kicad-pos" else jlcpcb_cpl(layout)
+        warning = overhang_warning(layout)
+        if warning:
+            print(f"latpanel: warning: {args.file}: {warning}", file=sys.stderr)
     else:
-        from .layout.export_svg import svg as render
-    _write(args.output, render(layout))
+        from .layout.export_svg import svg
+
+        text = svg(layout, args.style or "walls", walls)
+    _write(args.output, text)
     print(f"{args.output}: {args.format} export of {layout.name} ({layout.layout_id})")
     return 0
+
+
+def _export_walls(args):
+    """The svg walls options, checked (UserError) before any work; None unless they apply."""
+    given = [f"--{k}" for k in ("style", "wall", "frame", "kerf") if getattr(args, k) is not None]
+    if args.format != "svg":
+        if given:
+            raise UserError(f"{given[0]}: only for --format svg")
+        return None
+    if args.style == "outlines":
+        if len(given) > 1:
+            raise UserError(f"{given[-1]}: only for --style walls (outlines have no walls)")
+        return None
+    from .layout.export_svg import DEFAULT_WALL_MM, Walls
+
+    wall = DEFAULT_WALL_MM if args.wall is None else args.wall
+    for name, value in (("--wall", wall), ("--frame", args.frame)):
+        if value is not None and not value > 0:
+            raise UserError(f"{name} {value:g}: must be more than 0 mm")
+    kerf = 0.0 if args.kerf is None else args.kerf
+    if not kerf >= 0:
+        raise UserError(f"--kerf {kerf:g}: must be 0 mm or more")
+    return Walls(wall, kerf, args.frame)

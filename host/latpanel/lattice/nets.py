@@ -50,27 +50,35 @@ def net_offsets(b: int, a: int) -> np.ndarray:
     nets are decided per offset. With gcd(a, n) = 1 the one-dimensional intervals (width 1/n) hold one
     point each whatever the offset, so only the b x b boxes remain: column u holds the points
     j = u*b + v, v < b, whose rows ((t + v*a) mod n) // b, with t = (u*b*a + c) mod n, must be all b
-    rows. `fits[t]` decides that once per t; an offset is good when every column's t fits. O(b^3).
+    rows. In base-b digits t = t1*b + t0, a = a1*b + a0 that row is (t1 + v*a1 + (t0 + v*a0) // b)
+    mod b, and adding t1 only permutes the rows: whether column u fits depends on t0 = t mod b =
+    c mod b alone, the same for every column. So an offset is good when `fits[c mod b]`, decided once
+    per t0: O(b^2) per generator.
     """
+    return _fits(b, a)[np.arange(b * b) % b]
+
+
+def _fits(b: int, a: int) -> np.ndarray:
+    """fits[t0] for t0 in [0, b) (see net_offsets); all False when gcd(a, b^2) != 1."""
     n = b * b
     if gcd(a, n) != 1:
-        return np.zeros(n, dtype=bool)
-    t = np.arange(n, dtype=np.int64)
-    v = np.arange(b, dtype=np.int64)
-    rows = ((t[:, None] + v[None, :] * a) % n) // b  # (t, v)
-    hits = np.bincount((t[:, None] * b + rows).ravel(), minlength=n * b).reshape(n, b)
-    fits = (hits == 1).all(axis=1)
-    u = np.arange(b, dtype=np.int64)
-    return fits[(u[:, None] * b * a + t[None, :]) % n].all(axis=0)
+        return np.zeros(b, dtype=bool)
+    a1, a0 = divmod(a % n, b)
+    t0 = np.arange(b, dtype=np.int64)[:, None]
+    v = np.arange(b, dtype=np.int64)[None, :]
+    rows = (v * a1 + (t0 + v * a0) // b) % b  # (t0, v), up to the shift by t1
+    hits = np.bincount((t0 * b + rows).ravel(), minlength=b * b).reshape(b, b)
+    return (hits == 1).all(axis=1)
 
 
 def net_shifts(b: int, a: int) -> list[tuple[int, int]]:
     """The integer shifts s in [0, b)^2, in the order s2 then s1, that make L(b^2, (1, a)) + s/n a
     (0, 2, 2)-net."""
-    n = b * b
-    good = net_offsets(b, a)
+    fits = _fits(b, a)
+    if not fits.any():
+        return []
     s1, s2 = np.meshgrid(np.arange(b), np.arange(b))  # row-major: s2 outer, s1 inner
-    ok = good[(s2 - s1 * a) % n]
+    ok = fits[(s2 - s1 * a) % b]  # the offset s2 - s1*a, mod n, then mod b
     return [(int(x), int(y)) for x, y in zip(s1[ok], s2[ok])]
 
 
@@ -89,17 +97,27 @@ def net_search(b: int, progress=None) -> Optional[NetResult]:
     Candidates are tried in order of decreasing minimum distance (smallest a first among ties); the
     first with a valid shift wins, with the first valid shift in the order s2, then s1. The winner is
     confirmed by the general checker is_net.
+
+    progress(done, total) counts the n minimum distances, then the coprime candidates tried; the
+    search usually stops long before the last candidate, and then reports total.
     """
     if b < 2:
         raise ValueError(f"base b = {b} must be at least 2")
     n = b * b
-    d2 = korobov_min_dist2(n, SQUARE)
-    candidates = sorted((a for a in range(1, n) if gcd(a, n) == 1), key=lambda a: (-int(d2[a]), a))
-    for k, a in enumerate(candidates):
+    a = np.arange(1, n, dtype=np.int64)
+    a = a[np.gcd(a, n) == 1]
+    total = n + len(a)
+    d2 = korobov_min_dist2(n, SQUARE, progress=(lambda done, _: progress(done, total)) if progress else None)
+    candidates = a[np.lexsort((a, -d2[a].astype(np.int64)))].tolist()
+    try:
+        for k, c in enumerate(candidates):
+            if progress and k % 16 == 0:
+                progress(n + k, total)
+            shifts = net_shifts(b, c)
+            if shifts:
+                assert is_net(*shifted_points(n, (1, c), shifts[0]), n, b, 2), (b, c, shifts[0])
+                return NetResult(b, n, c, shifts[0], int(d2[c]))
+        return None
+    finally:
         if progress:
-            progress(k, len(candidates))
-        shifts = net_shifts(b, a)
-        if shifts:
-            assert is_net(*shifted_points(n, (1, a), shifts[0]), n, b, 2), (b, a, shifts[0])
-            return NetResult(b, n, a, shifts[0], int(d2[a]))
-    return None
+            progress(total, total)

@@ -14,6 +14,20 @@ from .points import shift_fractions
 
 
 @dataclass(frozen=True)
+class Led:
+    """The LED part placed at every cell (the layout's optional `led`), for pick-and-place files."""
+
+    part: str  # manufacturer part number: the placement file's value column
+    footprint: str  # KiCad footprint, LIBRARY:NAME or NAME
+    package_mm: tuple[float, float]  # body size along x and y, placed unrotated on the cell's point
+
+    @property
+    def footprint_name(self) -> str:
+        """The footprint without its library, as KiCad's position file writes it (Package column)."""
+        return self.footprint.rpartition(":")[2]
+
+
+@dataclass(frozen=True)
 class Layout:
     document: dict  # the validated JSON document, as read
     source: str  # the file it came from (for messages and the generated-file banner)
@@ -48,6 +62,14 @@ class Layout:
         # Rank1Lattice.min_dist is in units of the module height; the panel tiles modules
         # seamlessly, so this is also the minimum distance across module borders.
         return self.lattice.min_dist * self.size_mm[1]
+
+    @cached_property
+    def led(self) -> Led | None:
+        led = self.document.get("led")
+        if led is None:
+            return None
+        w, h = led["package_mm"]
+        return Led(led["part"], led["footprint"], (float(w), float(h)))
 
     # --- modules
     @property

@@ -7,6 +7,25 @@ from .points import shift_fractions
 
 MIN_HEX_RATIO = 0.9  # every searched power of two from 2 to 65536 cells reaches 0.93 or more
 MIN_BRIGHTNESS = 0.1  # a budget that lets full white reach less than this is almost surely a mistake
+MIN_PITCH_MM = 1.0  # the smallest RGB LED packages are 1 x 1 mm (1010): closer LEDs cannot be built
+
+
+def _overlapping_neighbour(layout: Layout):
+    """(dx, dy) in mm between two LEDs whose packages (led.package_mm, unrotated, centred on their
+    points) would overlap, or None. Two such boxes overlap iff |dx| < pw and |dy| < ph, so only
+    lattice vectors shorter than the package's diagonal can: those are enumerated, shortest first."""
+    from .geometry import _short_vectors
+
+    lat, n = layout.lattice, layout.cells
+    w, h = layout.size_mm
+    pw, ph = layout.led.package_mm
+    unit = w / lat.aspect.w / n  # mm per weighted lattice unit: dx = x * w_aspect * unit
+    bound = int((pw * pw + ph * ph) / (unit * unit)) + 1
+    for x, y in _short_vectors(lat.basis, lat.aspect, bound):
+        dx, dy = abs(x) * w / n, abs(y) * h / n
+        if dx < pw and dy < ph:
+            return dx, dy
+    return None
 
 
 def warnings(layout: Layout) -> list[str]:
@@ -16,6 +35,15 @@ def warnings(layout: Layout) -> list[str]:
     if white > 0 and budget / white < MIN_BRIGHTNESS:
         out.append(f"power.budget_ma: {budget} mA lets full white ({white} mA) reach only "
                    f"{100 * budget / white:.1f} % brightness; the firmware's power limiter will keep the panel dim")
+    if layout.led is not None:
+        hit = _overlapping_neighbour(layout)
+        if hit is not None:
+            pw, ph = layout.led.package_mm
+            out.append(f"led.package_mm: neighbouring LEDs are {hit[0]:.3f} x {hit[1]:.3f} mm apart, so "
+                       f"{pw:g} x {ph:g} mm packages would overlap")
+    elif layout.min_dist_mm < MIN_PITCH_MM:
+        out.append(f"module.size_mm: LEDs {layout.min_dist_mm:.3g} mm apart are closer than the smallest RGB "
+                   f"LED packages ({MIN_PITCH_MM:g} mm)")
     ratio = layout.lattice.hex_ratio
     if ratio < MIN_HEX_RATIO:
         out.append(f"module.lattice.g: the minimum distance is {ratio:.3f} of a hexagonal lattice's (below "

@@ -1,4 +1,7 @@
-"""The exact area of each convex polygon over each pixel: the sparse resampling operator.
+"""The exact area of each convex polygon over each pixel, in numpy: the reference for coverage.c.
+
+The Resampler builds its operator with coverage.c (operator.build), much faster; this
+closed form, a different method, is what the tests compare that with.
 
 For a polygon P (counter-clockwise in (u, v)) the area of P inside the quadrant u <= X, v <= Y is, by
 Green's theorem, F(X, Y) = -integral over the boundary of [u <= X] min(v, Y) du, and each edge's term

@@ -125,5 +125,5 @@ void lr_apply_gamma(const uint8_t *img,
 
 int lr_abi_version(void)
 {
-    return 1;
+    return 2; /* 2: lr_coverage (coverage.c) */
 }

@@ -1,13 +1,14 @@
-"""The C resampling kernel (kernel.c) through ctypes: build on demand, load once, apply per frame.
+"""The C resampling library (kernel.c, coverage.c) through ctypes: build on demand, load once.
 
 build/native/libresample.so is (re)built with `make resample-lib` when it is missing or older than
-kernel.c / kernel.mk, as the simulator's engine is. There is no numpy fallback: when the library
-cannot be built or loaded, RuntimeFailure says why (Resampler.apply_reference stays available).
+kernel.c / coverage.c / kernel.mk, as the simulator's engine is. There is no numpy fallback: when the
+library cannot be built or loaded, RuntimeFailure says why (Resampler.apply_reference and
+coverage.coverage stay available as the references).
 
-Kernel(cell, pix, area, cell_area_px, width, height) turns the operator (cell, pixel, area in source
-pixels, as coverage.coverage gives it) into the kernel's form, once: full-coverage runs (first pixel,
-length, cell) and partly covered pixels (pixel, cell, area), both sorted by pixel so a frame is read
-front to back. Each call then allocates only the (cells, 3) result.
+coverage.c builds the operator (operator.build). Kernel(operator, linear) turns an
+operator.AreaOperator into the kernel's form, once: full-coverage runs (first pixel, length, cell)
+and partly covered pixels (pixel, cell, area), both sorted by pixel so a frame is read front to
+back. Each call then allocates only the (cells, 3) result.
 """
 from __future__ import annotations
 
@@ -24,9 +25,9 @@ from . import srgb
 ROOT = Path(__file__).resolve().parents[3]
 HERE = Path(__file__).resolve().parent
 LIBRARY = ROOT / "build" / "native" / "libresample.so"
-SOURCES = (HERE / "kernel.c", HERE / "kernel.mk")
-ABI_VERSION = 1
-FULL = 1 - 1e-9  # a share this close to one pixel is a full pixel
+SOURCES = (HERE / "kernel.c", HERE / "coverage.c", HERE / "kernel.mk")
+ABI_VERSION = 2
+MAX_POLYGON_VERTICES = 56  # coverage.c: MAX_VERTS - 8
 ENC_BINS = 4096
 
 _lock = threading.Lock()
@@ -68,6 +69,9 @@ def library() -> ctypes.CDLL:
             lib.lr_apply_linear.argtypes = [p, p, p, p, p, i64, p, p, p, i64, p, i64, p, p, p, p]
             lib.lr_apply_gamma.restype = None
             lib.lr_apply_gamma.argtypes = [p, p, p, p, i64, p, p, p, i64, p, i64, p, p]
+            lib.lr_coverage.restype = i64
+            lib.lr_coverage.argtypes = [p, p, i64, i64, ctypes.c_int32, ctypes.c_int32,
+                                        p, p, p, i64, p, p, p, p, i64, p]
             _lib = lib
         return _lib
 
@@ -89,30 +93,26 @@ def _ptr(a: np.ndarray) -> int:
     return a.ctypes.data
 
 
+def _by_pixel(pix: np.ndarray, *others) -> list[np.ndarray]:
+    """pix and the (array, dtype) others, contiguous, in ascending pixel order (operator.build
+    already gives that order; then nothing is sorted)."""
+    pix = np.asarray(pix)
+    if len(pix) > 1 and not (pix[1:] >= pix[:-1]).all():
+        order = np.argsort(pix, kind="stable")
+        pix, others = pix[order], [(a[order], t) for a, t in others]
+    return [np.ascontiguousarray(pix, np.int32)] + [np.ascontiguousarray(a, t) for a, t in others]
+
+
 class Kernel:
-    def __init__(self, cell, pix, area, cell_area_px, width: int, height: int, linear: bool):
-        if width * height * 3 >= 2 ** 31:
-            raise ValueError(f"source size {width} x {height} is too large for the kernel")
+    def __init__(self, operator, linear: bool):
         self._lib = library()
         self.linear = linear
-        self.cells = len(cell_area_px)
-        cell, pix, area = np.asarray(cell, np.int64), np.asarray(pix, np.int64), np.asarray(area, float)
-        full = area >= FULL
-        # runs of full pixels: consecutive pixels of one cell in one row (input sorted by cell, pixel)
-        fc, fp = cell[full], pix[full]
-        brk = np.ones(len(fp), bool)
-        brk[1:] = (fc[1:] != fc[:-1]) | (fp[1:] != fp[:-1] + 1) | (fp[1:] // width != fp[:-1] // width)
-        starts = np.flatnonzero(brk)
-        ends = np.concatenate([starts[1:], [len(fp)]]).astype(np.int64)
-        order = np.argsort(fp[starts], kind="stable")
-        self._run_pix = np.ascontiguousarray(fp[starts][order], np.int32)
-        self._run_len = np.ascontiguousarray((ends - starts)[order], np.int32)
-        self._run_cell = np.ascontiguousarray(fc[starts][order], np.int32)
-        pc, pp, pa = cell[~full], pix[~full], area[~full]
-        order = np.argsort(pp, kind="stable")
-        self._part_pix = np.ascontiguousarray(pp[order], np.int32)
-        self._part_cell = np.ascontiguousarray(pc[order], np.int32)
-        self._part_w = np.ascontiguousarray(pa[order], np.float32)
+        self.cells = operator.cells
+        self._run_pix, self._run_len, self._run_cell = _by_pixel(
+            operator.run_pix, (operator.run_len, np.int32), (operator.run_cell, np.int32))
+        self._part_pix, self._part_cell, self._part_w = _by_pixel(
+            operator.part_pix, (operator.part_cell, np.int32), (operator.part_area, np.float32))
+        cell_area_px = operator.cell_area_px
         with np.errstate(divide="ignore"):
             inv = np.where(cell_area_px > 0, 1.0 / np.asarray(cell_area_px, float), 0.0)
         self._inv_area = np.ascontiguousarray(inv, np.float64)

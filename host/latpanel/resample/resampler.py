@@ -1,14 +1,15 @@
 """Resampler: an image onto a panel's cells, by exact Voronoi-cell area averages (or nearest pixel).
 
-The operator (cell, pixel, area) is built once by coverage.coverage. Each frame goes through the C
-kernel (native.py, kernel.c: sRGB decode and weighted accumulation in one pass over the frame).
-apply_reference, the numpy reference the kernel is tested against, applies it in
-two exact parts: pixels a cell covers completely (weight 1) form one run per cell and pixel row, summed
-from per-strip integral images (cv2.integral, strips of STRIP rows keep float32 sums accurate); the
-pixels a cell covers partly are gathered and weighted (a batched matrix-vector product). The sum over
-the cell's whole polygon area gives the average; in contain mode the part of a cell outside the
-picture adds nothing, i.e. counts as black. With linear=True the pixels are decoded from sRGB first
-and the average is encoded back.
+The operator (operator.AreaOperator: the area of every cell's polygon over every source pixel) is
+built once by coverage.c from geometry.cell_vertices, or read from an OperatorCache (cache.py) when
+one is given and holds it. Each frame goes through the C kernel (native.py, kernel.c: sRGB decode and
+weighted accumulation in one pass over the frame). apply_reference, the numpy reference the kernel is
+tested against, applies it in two exact parts: pixels a cell covers completely (weight 1) form one
+run per cell and pixel row, summed from per-strip integral images (cv2.integral, strips of STRIP
+rows keep float32 sums accurate); the pixels a cell covers partly are gathered and weighted (a
+batched matrix-vector product). The sum over the cell's whole polygon area gives the average; in
+contain mode the part of a cell outside the picture adds nothing, i.e. counts as black. With
+linear=True the pixels are decoded from sRGB first and the average is encoded back.
 """
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ import numpy as np
 
 from ..layout import geometry
 from . import srgb
-from .coverage import coverage, signed_area
+from . import operator as area_operator
 from .fit import apply, panel_to_source
 from .native import Kernel
 
@@ -44,7 +45,8 @@ def _pad(groups: np.ndarray, values: list[np.ndarray], cells: int, fill) -> list
 
 class Resampler:
     def __init__(self, layout, src_w: int, src_h: int, fit: str = "contain", rotate: int = 0,
-                 mirror: str | None = None, linear: bool = True, mode: str = "area"):
+                 mirror: str | None = None, linear: bool = True, mode: str = "area", cache=None):
+        """cache: an OperatorCache to read the area operator from and store it in (None: build it)."""
         if mode not in ("area", "nearest"):
             raise ValueError(f"mode {mode!r} is not 'area' or 'nearest'")
         self.layout, self.src_w, self.src_h = layout, int(src_w), int(src_h)
@@ -55,19 +57,28 @@ class Resampler:
         self._mm_per_unit = np.array([w / n, h / n])
         self._px_area_mm2 = 1.0 / abs(np.linalg.det(self.matrix[:2, :2]))
         self.cells = layout.cells_total
+        self._reference = None
         if mode == "nearest":
-            c = np.array([[float(x), float(y)] for x, y in geometry.centres(layout)]) * self._mm_per_unit
+            d, nums = geometry.centre_numerators(layout)
+            c = np.array([[x / d, y / d] for x, y in nums]) * self._mm_per_unit
             uv = np.floor(apply(self.matrix, c)).astype(np.int64)
             self._inside = (uv[:, 0] >= 0) & (uv[:, 0] < self.src_w) & (uv[:, 1] >= 0) & (uv[:, 1] < self.src_h)
             self._nearest = np.where(self._inside, uv[:, 1] * self.src_w + uv[:, 0], 0)
             return
-        polys = [apply(self.matrix, np.array([[float(x), float(y)] for x, y in p]) * self._mm_per_unit)
-                 for p in geometry.cells(layout)]
-        self.cell_area_px = np.array([abs(signed_area(p)) for p in polys])
-        cell, pix, area = coverage(polys, self.src_w, self.src_h)
-        self._cell, self._pix, self._area = cell, pix, area
-        self._build_apply(cell, pix, area)
-        self._kernel = Kernel(cell, pix, area, self.cell_area_px, self.src_w, self.src_h, linear)
+        area_operator.check_source_size(self.src_w, self.src_h)
+        key = cache.key(layout, self.src_w, self.src_h, fit, rotate, mirror, mode) if cache else None
+        op = cache.load(key, self.cells) if cache else None
+        if op is None:
+            op = self._build_operator()
+            if cache:
+                cache.store(key, op)
+        self._op = op
+        self.cell_area_px = op.cell_area_px
+        self._kernel = Kernel(op, linear)
+
+    def _build_operator(self) -> area_operator.AreaOperator:
+        xy, start = geometry.cell_vertices(self.layout)
+        return area_operator.build(apply(self.matrix, xy * self._mm_per_unit), start, self.src_w, self.src_h)
 
     @property
     def operator(self) -> Operator:
@@ -75,10 +86,16 @@ class Resampler:
         the area in mm^2 of the cell's polygon over each."""
         if self.mode != "area":
             raise ValueError("a nearest-mode Resampler has no area operator")
-        indptr = np.concatenate([[0], np.cumsum(np.bincount(self._cell, minlength=self.cells))])
-        return Operator(indptr, self._pix, self._area * self._px_area_mm2)
+        cell, pix, area = self._op.expanded()
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(cell, minlength=self.cells))])
+        return Operator(indptr, pix, area * self._px_area_mm2)
 
-    def _build_apply(self, cell, pix, area) -> None:
+    def _reference_tables(self):
+        """The integral-image run indexes and partial-pixel gathers apply_reference uses (made on
+        first use: streaming never needs them)."""
+        if self._reference is not None:
+            return self._reference
+        cell, pix, area = self._op.expanded()
         W = self.src_w
         full = area >= FULL
         # runs of full pixels: consecutive pixels of one cell in one row
@@ -93,11 +110,11 @@ class Resampler:
         base = strip * (STRIP + 1) * (W + 1)
         top, bot = base + local * (W + 1), base + (local + 1) * (W + 1)
         # sum = I[bot, b] - I[top, b] - I[bot, a] + I[top, a]; padding indexes 0 in all four
-        self._runs = _pad(rc, [bot + b, top + b, bot + a, top + a], self.cells, [0, 0, 0, 0])
+        runs = _pad(rc, [bot + b, top + b, bot + a, top + a], self.cells, [0, 0, 0, 0])
         pc, pp, pa = cell[~full], pix[~full], area[~full]
-        self._part_pix, self._part_w = _pad(pc, [pp, pa.astype(np.float32)], self.cells, [0, 0.0])
-        self._part_w = self._part_w[:, None, :]
-        self._strips = -(-self.src_h // STRIP)
+        part_pix, part_w = _pad(pc, [pp, pa.astype(np.float32)], self.cells, [0, 0.0])
+        self._reference = (runs, part_pix, part_w[:, None, :], -(-self.src_h // STRIP))
+        return self._reference
 
     def _check(self, image) -> np.ndarray:
         image = np.asarray(image)
@@ -123,26 +140,27 @@ class Resampler:
             return self(image)
         import cv2
 
+        runs, part_pix, part_w, strips = self._reference_tables()
         if self.linear:
             src = cv2.LUT(image, srgb.DECODE_LUT)
-            integ = np.zeros((self._strips, STRIP + 1, self.src_w + 1, 3), np.float32)
+            integ = np.zeros((strips, STRIP + 1, self.src_w + 1, 3), np.float32)
             sdepth = cv2.CV_32F
         else:
             src = image
-            integ = np.zeros((self._strips, STRIP + 1, self.src_w + 1, 3), np.int32)
+            integ = np.zeros((strips, STRIP + 1, self.src_w + 1, 3), np.int32)
             sdepth = cv2.CV_32S
-        for s in range(self._strips):
+        for s in range(strips):
             part = src[s * STRIP:(s + 1) * STRIP]
             if len(part) == STRIP:
                 cv2.integral(part, integ[s], sdepth)
             else:
                 integ[s, :len(part) + 1] = cv2.integral(part, sdepth=sdepth)
         flat = integ.reshape(-1, 3)
-        i0, i1, i2, i3 = self._runs
+        i0, i1, i2, i3 = runs
         runs = (flat[i0] - flat[i1]) - (flat[i2] - flat[i3])  # (cells, K, 3)
         total = runs.sum(axis=1, dtype=np.float64)
-        px = src.reshape(-1, 3)[self._part_pix]  # (cells, K, 3)
-        total += np.matmul(self._part_w, px.astype(np.float32, copy=False))[:, 0, :]
+        px = src.reshape(-1, 3)[part_pix]  # (cells, K, 3)
+        total += np.matmul(part_w, px.astype(np.float32, copy=False))[:, 0, :]
         mean = total / self.cell_area_px[:, None]
         if self.linear:
             return srgb.encode8(mean)

@@ -1,5 +1,6 @@
 """Source frames -> the cells sent: pictures through latpanel.resample's Resampler (one per
-picture size, made when the size first appears), cell-space frames as they are."""
+picture size, made when the size first appears, its operator read from the user's operator cache
+when an earlier run built it), cell-space frames as they are."""
 from __future__ import annotations
 
 import numpy as np
@@ -32,8 +33,13 @@ class ToCells:
         h, w = frame.shape[:2]
         r = self._by_size.get((w, h))
         if r is None:
-            factory = self._factory or resampler_class()
-            r = self._by_size[(w, h)] = factory(self.layout, w, h, fit=self.fit)
+            if self._factory:
+                r = self._factory(self.layout, w, h, fit=self.fit)
+            else:
+                from ..resample.cache import default_cache
+
+                r = resampler_class()(self.layout, w, h, fit=self.fit, cache=default_cache())
+            self._by_size[(w, h)] = r
         out = np.ascontiguousarray(r(frame), dtype=np.uint8)
         if out.shape != (self.cells, 3):
             raise RuntimeFailure(f"the resampler gave {out.shape}, not ({self.cells}, 3)")
