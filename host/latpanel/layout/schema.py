@@ -6,6 +6,7 @@ short message about the document instead. "integer" is strict: 256.0 and true ar
 from __future__ import annotations
 
 import json
+import os
 from functools import lru_cache
 from pathlib import Path
 
@@ -78,7 +79,53 @@ def _messages(error) -> list[str]:
 
 
 def schema_problems(document) -> list[str]:
-    """Every structural problem of the document, `PATH: message`, sorted by path."""
+    """Every structural problem of the document, `PATH: message`, sorted by path.
+
+    A document that passed once is remembered (an empty file named by the hash of the document,
+    the schema, this module and the installed jsonschema, in the user cache folder), so the next
+    run skips the validator and the 0.1 s it takes to import: `latpanel stream` starts faster."""
+    key = _passed_key(document)
+    if key is not None and _passed_file(key).exists():
+        return []
+    problems = _validate(document)
+    if not problems and key is not None:
+        _remember(key)
+    return problems
+
+
+def _passed_key(document) -> str | None:
+    import hashlib
+    from importlib.util import find_spec
+
+    try:
+        spec = find_spec("jsonschema")
+        installed = os.stat(spec.origin) if spec and spec.origin else None
+        text = json.dumps(document, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    except (OSError, ValueError, TypeError):
+        return None
+    h = hashlib.sha256()
+    for part in (text.encode(), SCHEMA_PATH.read_bytes(), Path(__file__).read_bytes(),
+                 f"{installed.st_size if installed else 0}:{installed.st_mtime_ns if installed else 0}".encode()):
+        h.update(hashlib.sha256(part).digest())
+    return h.hexdigest()
+
+
+def _passed_file(key: str) -> Path:
+    from ..user_cache import cache_root
+
+    return cache_root() / "valid-layouts" / key
+
+
+def _remember(key: str) -> None:
+    path = _passed_file(key)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.touch()
+    except OSError:
+        pass  # a cache that cannot be written only costs the next run the validator's time
+
+
+def _validate(document) -> list[str]:
     problems: dict[str, None] = {}  # ordered set
     errors = sorted(validator().iter_errors(document), key=lambda e: [_sort_key(p) for p in e.absolute_path])
     for error in errors:

@@ -19,22 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..user_cache import cache_root
 from .operator import FLOAT_ARRAYS, INDEX_ARRAYS, AreaOperator
 
 FORMAT = 1  # bump whenever the arrays, or the geometry or coverage that make them, change
 MAX_BYTES = 256 * 2 ** 20
 STALE_TEMP_S = 3600  # temporary files older than this were left by a process that died
-ENV = "LATPANEL_CACHE_DIR"
-
-
-def cache_root() -> Path:
-    """The latpanel cache folder: $LATPANEL_CACHE_DIR, else the platform's user cache folder."""
-    env = os.environ.get(ENV)
-    if env:
-        return Path(env).expanduser()
-    from platformdirs import user_cache_dir
-
-    return Path(user_cache_dir("latpanel", appauthor=False))
 
 
 class OperatorCache:
