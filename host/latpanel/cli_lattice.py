@@ -9,7 +9,7 @@ from .errors import UserError
 from .outputs import MAX_PICTURE_PX, PICTURE, formats_text
 
 MAX_SEARCH_CELLS = 1 << 26  # the Korobov search holds n/2 int64 values per array: ~0.5 GB here
-MAX_NET_BASE = 128  # about 20 s here
+MAX_NET_BASE = 128  # 0.1 s here: O(b^2) per candidate (bench/lattice_net.py)
 MIN_HEIGHT_PX = 100  # lattice show: 40 px margins around at least 20 px of lattice
 
 
