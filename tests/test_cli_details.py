@@ -12,6 +12,7 @@ import pytest
 
 from latpanel.cli import main
 from latpanel.stream import discovery
+from own_ports import only_own_simulators
 
 ROOT = Path(__file__).resolve().parents[1]
 HEX256 = ROOT / "hw_layouts" / "hex256.json"
@@ -26,10 +27,7 @@ def own_sim(monkeypatch):
     try:
         pty = proc.stdout.readline().strip()
         assert pty.startswith("/dev/"), pty
-        entry = {"kind": "serial", "port": pty, "vid": None, "pid": None, "serial": None, "description": "test sim"}
-        monkeypatch.setattr(discovery, "serial_ports", lambda: [])
-        monkeypatch.setattr(discovery, "hid_devices", lambda: [])
-        monkeypatch.setattr(discovery, "sim_ptys", lambda: [dict(entry)])
+        only_own_simulators(monkeypatch, pty)
         yield pty
     finally:
         proc.terminate()
@@ -48,7 +46,7 @@ def test_info_json_gives_the_firmware_version_as_text_and_port_auto_finds_the_on
 def test_info_port_auto_refuses_when_no_device_answers(capsys, monkeypatch):
     for name in ("serial_ports", "hid_devices", "sim_ptys"):
         monkeypatch.setattr(discovery, name, lambda: [])
-    assert main(["info", "--port", "auto"]) == 2
+    assert main(["info", "--port", "auto"]) == 1  # nothing there: a failure, not bad input
     assert "no device answered" in capsys.readouterr().err
 
 

@@ -196,7 +196,7 @@ def test_ctrl_c_mid_update_is_one_line_exit_130_and_leaves_the_bootloader(tmp_pa
 def test_port_auto_takes_the_one_device_of_the_images_board(monkeypatch):
     from types import SimpleNamespace
 
-    from latpanel.errors import UserError
+    from latpanel.errors import RuntimeFailure, UserError
     from latpanel.stream import discovery
 
     boards = {"/dev/a": 2, "/dev/b": 1, "/dev/c": None}
@@ -208,7 +208,7 @@ def test_port_auto_takes_the_one_device_of_the_images_board(monkeypatch):
     boards["/dev/c"] = 1
     with pytest.raises(UserError, match="2 devices of board host port.*/dev/b, /dev/c"):
         cli_flash.find_port(1, 115200)
-    with pytest.raises(UserError, match=r"no device of board .*\(3\).*/dev/a \(board 2\)"):
+    with pytest.raises(RuntimeFailure, match=r"no device of board .*\(3\).*/dev/a \(board 2\)"):
         cli_flash.find_port(3, 115200)
 
 

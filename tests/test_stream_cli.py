@@ -1,6 +1,7 @@
 """`latpanel stream` and `latpanel ports` end to end: into the simulator over sim:// and a pty,
 raw RGB on stdin through a subprocess, --dump/--preview/--json, --port auto, and every bad input
-(one line, exit 2, nothing sent)."""
+(one line, exit 2, nothing sent); a port that cannot be opened or does not answer is a runtime
+failure (one line, exit 1)."""
 import json
 import os
 import select
@@ -12,6 +13,7 @@ import cv2
 import numpy as np
 import pytest
 from test_stream_support import HEX256, QUAD1024, ROOT, TOL, Written, resampler, watch_panel
+from own_ports import only_own_simulators
 
 import latpanel.stream.transport as transport_mod
 from latpanel.cli import main
@@ -19,7 +21,8 @@ from latpanel.layout.load import load_layout
 
 CLI = [sys.executable, "-m", "latpanel"]
 LAYOUT = load_layout(str(HEX256))
-KEYS = {"frames_sent", "frames_acked", "frames_dropped", "naks", "fps", "link_utilization", "latency_ms"}
+KEYS = {"frames_sent", "frames_acked", "frames_dropped", "naks", "fps", "link_utilization", "latency_ms",
+        "link_rate_bytes_per_s", "link_rate_from", "end", "interrupted", "error"}
 
 
 @pytest.fixture(autouse=True)
@@ -61,7 +64,7 @@ def sim_url(query="baud=2000000", layout=HEX256):
 
 def test_stream_a_pattern_into_the_simulator(tmp_path, capsys, tap):
     dump, preview = tmp_path / "sent.npy", tmp_path / "p.png"
-    rc = main(["stream", "pattern:bars", "--port", sim_url(), "--layout", str(HEX256), "--frames", "20", "--fps", "60",
+    rc = main(["stream", "pattern:walk", "--port", sim_url(), "--layout", str(HEX256), "--frames", "20", "--fps", "60",
                "--json", "--dump", str(dump), "--preview", str(preview)])
     out = capsys.readouterr()
     assert rc == 0, out.err
@@ -70,6 +73,9 @@ def test_stream_a_pattern_into_the_simulator(tmp_path, capsys, tap):
     assert s["frames_sent"] == s["frames_acked"] + s["frames_naked"] + s["frames_unanswered"]
     assert s["frames_submitted"] + s["keepalives"] + s["exit_frames"] == s["frames_sent"] + s["frames_dropped"]
     assert s["frames_submitted"] == 20 and s["exit_frames"] == 1 and s["naks"] == {}
+    assert s["end"] == "frames" and not s["interrupted"] and s["error"] is None
+    # against the URL's pace: 2 000 000 baud, 8N1, is 200 000 bytes a second
+    assert s["link_rate_bytes_per_s"] == 200_000 and s["link_rate_from"] == "sim:// baud"
     assert 0 < s["link_utilization"] < 1 and s["latency_ms"]["p50"] > 0 and s["fps"] > 10
     sent = np.load(dump)
     assert sent.dtype == np.uint8 and sent.shape == (s["frames_sent"] - s["keepalives"] - 1, 256, 3)
@@ -135,13 +141,29 @@ def test_progress_bar_on_a_terminal(capsys):
 
     class S:
         frames_acked, frames_submitted, frames_sent, frames_dropped, naks = 30, 31, 31, 1, {}
+        away_since = None
+
+        def clock(self):
+            return 100.0
 
     t = Tty()
     bar = _Bar(t)
-    bar(S(), 1.0, 100)
-    bar.close()
+    s = S()
+    bar(s, 1.0, 100)
     assert "30.0 fps" in t.getvalue() and "31/100" in t.getvalue()
-    assert not _Bar(io.StringIO()).enabled
+    s.away_since = 97.0  # the device went away 3 s ago: the line says so at once
+    bar(s, 1.1, 100)
+    assert t.getvalue().rsplit("\r", 1)[-1].startswith("reconnecting (3 s)")
+    bar.close()
+    # not a terminal: no status line, but one line when the device goes away and one when it is back
+    log = io.StringIO()
+    plain = _Bar(log)
+    assert not plain.enabled
+    plain(s, 1.0, None)
+    plain(s, 1.5, None)
+    s.away_since = None
+    plain(s, 2.0, None)
+    assert log.getvalue() == "latpanel: the device went away: reconnecting\nlatpanel: reconnected\n"
 
 
 @pytest.fixture
@@ -169,7 +191,7 @@ def test_ports_json_lists_the_simulator_pty_with_its_layout_id(sim_pty):
     assert sim_pty in text.stdout and LAYOUT.layout_id in text.stdout
 
 
-def test_ports_names_a_board_in_its_bootloader_and_auto_never_picks_it(tmp_path, capsys):
+def test_ports_names_a_board_in_its_bootloader_and_auto_never_picks_it(tmp_path, capsys, monkeypatch):
     """A simulator with an erased flash file is a board in its bootloader: `latpanel ports` says so
     (not "no answer"), and --port auto does not take it for a panel."""
     proc = subprocess.Popen([*CLI, "sim", "--layout", str(HEX256), "--flash-file", str(tmp_path / "f.bin")],
@@ -186,21 +208,23 @@ def test_ports_names_a_board_in_its_bootloader_and_auto_never_picks_it(tmp_path,
         text = subprocess.run([*CLI, "ports"], capture_output=True, text=True, cwd=ROOT, timeout=60)
         line = [x for x in text.stdout.splitlines() if x.startswith(path + " ")]
         assert len(line) == 1 and "in its bootloader" in line[0], text.stdout
+        only_own_simulators(monkeypatch, path)
         rc = main(["stream", "pattern:walk", "--port", "auto", "--layout", str(HEX256), "--frames", "1"])
-        assert rc == 2 and "no panel with layout id" in capsys.readouterr().err
+        assert rc == 1 and "no panel with layout id" in capsys.readouterr().err
     finally:
         proc.send_signal(signal.SIGTERM)
         proc.communicate(timeout=30)
 
 
-def test_port_auto_finds_the_one_panel_with_the_layout(sim_pty, capsys):
+def test_port_auto_finds_the_one_panel_with_the_layout(sim_pty, capsys, monkeypatch):
+    only_own_simulators(monkeypatch, sim_pty)
     rc = main(["stream", "pattern:walk", "--port", "auto", "--layout", str(HEX256), "--frames", "5", "--json"])
     out = capsys.readouterr()
     assert rc == 0, out.err
     assert json.loads(out.out)["frames_acked"] >= 5
     rc = main(["stream", "pattern:walk", "--port", "auto", "--layout", str(QUAD1024), "--frames", "5"])
     err = capsys.readouterr().err
-    assert rc == 2 and "no panel with layout id" in err and LAYOUT.layout_id in err  # it names what it saw
+    assert rc == 1 and "no panel with layout id" in err and LAYOUT.layout_id in err  # it names what it saw
 
 
 def test_port_auto_refuses_several(monkeypatch):
@@ -213,10 +237,10 @@ def test_port_auto_refuses_several(monkeypatch):
     assert pick("1", ports=ports[1:]) == "b"
 
 
-def _bad(args, capsys, message):
+def _bad(args, capsys, message, status=2):
     rc = main(args)
     err = capsys.readouterr().err
-    assert rc == 2, err
+    assert rc == status, err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("latpanel: error: ") and message in lines[0], err
 
@@ -247,7 +271,7 @@ def test_stdin_not_matching_size_sends_nothing(tmp_path):
 
 def test_port_that_does_not_exist(capsys, tap):
     _bad(["stream", "pattern:bars", "--port", "/dev/ttyNOPE0", "--layout", str(HEX256)], capsys,
-         "cannot open /dev/ttyNOPE0")
+         "cannot open /dev/ttyNOPE0", status=1)
     assert tap["written"].types == []
 
 
@@ -258,7 +282,7 @@ def test_port_that_does_not_answer(capsys):
     tty.setraw(slave)
     try:
         _bad(["stream", "pattern:bars", "--port", os.ttyname(slave), "--layout", str(HEX256), "--timeout", "0.3"],
-             capsys, "no answer from")
+             capsys, "no answer from", status=1)
         w = Written()
         os.set_blocking(master, False)
         try:
@@ -286,7 +310,9 @@ def test_force_streams_to_another_layout_of_the_same_size(tmp_path, capsys):
     _bad(args, capsys, "--force streams anyway")
     assert main([*args, "--force", "--json"]) == 0
     cap = capsys.readouterr()
-    assert "warning" in cap.err and json.loads(cap.out)["frames_acked"] >= 3
+    s = json.loads(cap.out)
+    assert "warning" in cap.err and s["frames_shown"] >= 1
+    assert s["frames_submitted"] == 1 and s["end"] == "shown"  # a still picture is one frame
 
 
 @pytest.mark.parametrize("args, message", [
@@ -306,6 +332,7 @@ def test_ctrl_c_ends_an_endless_stream_with_black_and_a_summary(sim_pty):
     time.sleep(2.0)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=30)
-    assert proc.returncode == 0, err
-    s = json.loads(out)
-    assert s["interrupted"] and s["exit_frames"] == 1 and s["frames_acked"] > 10
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1] == "latpanel: interrupted"
+    s = json.loads(out)  # the summary comes first
+    assert s["interrupted"] and s["end"] == "interrupted" and s["exit_frames"] == 1 and s["frames_acked"] > 10

@@ -291,6 +291,8 @@ def test_another_layout_is_refused_unless_forced_and_silence_is_no_answer():
     forced = Session(lambda: SerialTransport(f"sim://{QUAD1024}"), LAYOUT.layout_id, 256, force=True)
     with pytest.raises(WrongPanel, match="1024 cells"):  # forced, but the frame would not fit
         forced.open()
+    # what the host wrote coming back is no panel at all: a link failure like silence, not a wrong panel
     quiet = Session(lambda: SerialTransport("loop://"), LAYOUT.layout_id, 256, hello_timeout=0.3)
-    with pytest.raises(WrongPanel, match="looped back"):
+    with pytest.raises(NoAnswer, match="looped back") as looped:
         quiet.open()
+    assert not isinstance(looped.value, WrongPanel)

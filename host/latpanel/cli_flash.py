@@ -93,7 +93,8 @@ def probe(port: str, baud: int, timeout: float = PROBE_TIMEOUT):
 
 
 def find_port(board_id: int, baud: int, timeout: float = PROBE_TIMEOUT) -> str:
-    """--port auto: the one serial port or `latpanel sim` pty whose device is of this board."""
+    """--port auto: the one serial port or `latpanel sim` pty whose device is of this board; none is a
+    RuntimeFailure (exit 1), several a UserError (exit 2), as for the other commands' auto."""
     from concurrent.futures import ThreadPoolExecutor
 
     from .flash.update import board_text
@@ -108,7 +109,7 @@ def find_port(board_id: int, baud: int, timeout: float = PROBE_TIMEOUT) -> str:
         return match[0]
     if not match:
         others = f"; devices seen: {', '.join(f'{p} (board {i.board_id})' for p, i in seen)}" if seen else ""
-        raise UserError(f"--port auto: no device of board {board_text(board_id)} answered{others}")
+        raise RuntimeFailure(f"--port auto: no device of board {board_text(board_id)} answered{others}")
     raise UserError(f"--port auto: {len(match)} devices of board {board_text(board_id)} answered "
                     f"({', '.join(match)}); choose one with --port")
 

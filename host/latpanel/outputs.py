@@ -12,7 +12,6 @@
 from __future__ import annotations
 
 import os
-import secrets
 from pathlib import Path
 
 from .errors import RuntimeFailure, UserError
@@ -64,7 +63,7 @@ def check_picture_size(width: float, height: float, what: str) -> None:
 
 
 def _temporary(p: Path) -> Path:
-    return p.with_name(f".{p.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+    return p.with_name(f".{p.name}.{os.getpid()}.{os.urandom(4).hex()}.tmp")
 
 
 def write_bytes(path, data: bytes, *, exclusive: bool = False) -> None:

@@ -11,7 +11,7 @@ import os
 import re
 from concurrent.futures import ThreadPoolExecutor
 
-from ..errors import UserError
+from ..errors import RuntimeFailure, UserError
 from ..protocol.constants import InfoFlag
 
 PROBE_TIMEOUT = 0.5
@@ -131,7 +131,8 @@ def discover(timeout: float = PROBE_TIMEOUT, extra: tuple = ()) -> list[dict]:
 
 
 def pick(layout_id: str, timeout: float = PROBE_TIMEOUT, ports: list[dict] | None = None) -> str:
-    """The one port whose panel has this layout id; UserError for none or several."""
+    """The one port whose panel has this layout id. None found is a RuntimeFailure (no such panel is
+    there: exit 1, like a port that cannot be opened); several a UserError (choose one: exit 2)."""
     ports = discover(timeout) if ports is None else ports
     match = [p["port"] for p in ports if p.get("layout_id") == layout_id]
     if len(match) == 1:
@@ -139,19 +140,19 @@ def pick(layout_id: str, timeout: float = PROBE_TIMEOUT, ports: list[dict] | Non
     if not match:
         others = [f"{p['port']} ({p['layout_id']})" for p in ports if p.get("layout_id")]
         seen = f"; panels seen: {', '.join(others)}" if others else ""
-        raise UserError(f"--port auto: no panel with layout id {layout_id} answered{seen}")
+        raise RuntimeFailure(f"--port auto: no panel with layout id {layout_id} answered{seen}")
     raise UserError(f"--port auto: {len(match)} panels have layout id {layout_id} ({', '.join(match)}); "
                     f"choose one with --port")
 
 
 def pick_any(timeout: float = PROBE_TIMEOUT, ports: list[dict] | None = None) -> str:
     """--port auto for commands that take any device (latpanel info): the one port whose device
-    answered, panel or bootloader; UserError for none or several."""
+    answered, panel or bootloader; RuntimeFailure for none, UserError for several (as pick)."""
     ports = discover(timeout) if ports is None else ports
     match = [p for p in ports if p.get("board_id") is not None]
     if len(match) == 1:
         return match[0]["port"]
     if not match:
-        raise UserError("--port auto: no device answered (latpanel ports lists what there is)")
+        raise RuntimeFailure("--port auto: no device answered (latpanel ports lists what there is)")
     raise UserError(f"--port auto: {len(match)} devices answered ({', '.join(p['port'] for p in match)}); "
                     f"choose one with --port")

@@ -8,6 +8,10 @@ keep-alive, reconnect, a black frame at the end, and the figures of the run.
     s.close(black=True)           # a black frame (unless keep), then the link is closed
     s.summary()
 
+Reconnecting stops at reconnect_timeout or at `deadline` (the run's end, set by the caller), and
+calls on_wait(session) while it waits (a status line); `away_since` says since when the device is
+gone (None while it is there).
+
 Credits (SPEC section 4): every ACK, NAK and CREDIT names a host packet (acked_seq / last_seq) and
 carries the free receive buffers after the device handled it; STATS counts as of the GET_STATS it
 answers, INFO as of HELLO (frame_buffers). The session keeps the newest such reply and computes
@@ -19,6 +23,11 @@ never sent; keep-alive resends and the black exit frame are sent but not submitt
 frames_sent = frames_acked + frames_naked + frames_unanswered (lost on the line or with a device
 that went away). frames_shown counts frames that a CREDIT or STATS reported on the LEDs; latency is
 from writing a frame's first byte to the CREDIT that reports it on the LEDs.
+
+Link utilisation counts only bytes the device has provably received: those written up to the
+newest packet a reply names, over the time from the first byte written to that reply. Bytes still
+queued in a driver or in the link are not counted, so over a link paced at its rate it cannot
+exceed 1 (the summary's link_utilization, against the rate the caller knows, if any).
 """
 from __future__ import annotations
 
@@ -38,6 +47,11 @@ NO_FRAME = 0xFFFF
 
 class NoAnswer(Exception):
     """The port opened but nothing answered HELLO with INFO in time."""
+
+
+class LoopedBack(NoAnswer):
+    """What the host wrote came back: a loopback plug or URL, no panel (a failure of the link, like
+    silence; `latpanel info` treats it the same way)."""
 
 
 class WrongPanel(Exception):
@@ -118,10 +132,20 @@ class Session:
         self.exit_frames = 0  # the black frame at close
         self.acked_before_close = None
         self.max_in_flight = 0  # frames started beyond the reference reply, at most (<= its credits)
+        self.brightness_restored: bool | None = None  # close(brightness=...) saw its ACK
         self.credit_violations = 0  # frames started with available <= 0: must stay 0
         self.t_open = None
         self._settings: list = []  # settings messages, resent after a reconnect
         self.on_sent: Callable | None = None  # on_sent(frame_id, cells, keepalive) after each frame
+        self.on_wait: Callable | None = None  # on_wait(session) while reconnecting
+        self.deadline: float | None = None  # clock time when the run ends: reconnecting stops then
+        self.away_since: float | None = None  # clock time the device went away, while reconnecting
+        # link utilisation: (last seq in a write, bytes_written after it) not yet named by a reply;
+        # the counts are cumulative, so forgetting the oldest of a long silence loses nothing
+        self._written_at: deque[tuple[int, int]] = deque(maxlen=65536)
+        self._t_first_write: float | None = None
+        self.bytes_answered = 0  # bytes the device has provably received ...
+        self._t_answered: float | None = None  # ... by the reply that showed it
 
     # ---- connection
     def open(self) -> Info:
@@ -140,28 +164,31 @@ class Session:
             self.transport.close()
             self.transport = None
 
-    def _handshake(self) -> None:
+    def _handshake(self, give_up: float | None = None) -> None:
+        """HELLO until INFO comes, for hello_timeout (or until give_up, when that is sooner)."""
         t = self.transport
         self._decoder = StreamDecoder(1024)
         self._write(b"\x00")  # flush (SPEC section 1)
-        deadline = self.clock() + self.hello_timeout
+        start = self.clock()
+        deadline = start + self.hello_timeout
+        if give_up is not None:
+            deadline = min(deadline, give_up)
         next_hello = 0.0
         hello_seqs = []
         info = None
         while info is None:
             now = self.clock()
             if now >= deadline:
-                raise NoAnswer(f"no answer from {t.name} within {self.hello_timeout:g} s (no INFO to HELLO)")
+                raise NoAnswer(f"no answer from {t.name} within {deadline - start:.3g} s (no INFO to HELLO)")
             if now >= next_hello:  # resent: a panel that is still booting drops what came early
                 hello_seqs.append(self._seq)
-                self._write(wire(Hello(PROTOCOL_VERSION), self._seq & 0xFFFF))
-                self._seq += 1
+                self._write(wire(Hello(PROTOCOL_VERSION), self._next_seq()))
                 next_hello = now + 0.25
             for ev in self._decoder.feed(t.read(min(0.02, max(0.0, deadline - now)))):
                 if not isinstance(ev, Packet):
                     continue
                 if ev.type < 0x80:
-                    raise WrongPanel(f"{t.name} is looped back: received a host message (type 0x{ev.type:02x})")
+                    raise LoopedBack(f"{t.name} is looped back: received a host message (type 0x{ev.type:02x})")
                 try:
                     msg = decode_packet(ev)
                 except ProtocolError:
@@ -201,7 +228,25 @@ class Session:
     def set_brightness(self, value: int) -> None:
         """SET_BRIGHTNESS now, and again after every reconnect (a replugged panel may have reset)."""
         self._settings = [m for m in self._settings if not isinstance(m, SetBrightness)] + [SetBrightness(int(value))]
-        self._write(wire(self._settings[-1], self._next_seq()))
+        try:
+            self._write(wire(self._settings[-1], self._next_seq()))
+        except TransportGone as exc:
+            self._reconnect(exc)  # which sends the settings again
+
+    def read_stats(self, timeout: float = 1.0) -> Stats | None:
+        """The panel's STATS as of now (GET_STATS, asked again every poll_s), or None when no STATS
+        came within timeout."""
+        self.last_stats = None
+        deadline = self.clock() + timeout
+        while self.last_stats is None and self.clock() < deadline:
+            if self.clock() - self._last_poll >= self.poll_s:
+                try:
+                    self._poll()
+                except TransportGone as exc:
+                    self._reconnect(exc)
+                    continue
+            self.pump(min(deadline, self.clock() + 0.01))
+        return self.last_stats
 
     # ---- frames
     def submit(self, cells, keepalive: bool | str = False) -> None:
@@ -257,8 +302,13 @@ class Session:
         return s
 
     def _write(self, data: bytes) -> None:
+        """Every caller numbers its packets with _next_seq() before it writes them, so the last
+        sequence number in data is self._seq - 1."""
+        if self._t_first_write is None:
+            self._t_first_write = self.clock()
         self.transport.write(data)
         self.bytes_written += len(data)
+        self._written_at.append((self._seq - 1, self.bytes_written))
 
     def _send_pending(self) -> None:
         from ..protocol.frames import frame_packets
@@ -305,6 +355,10 @@ class Session:
         return last - ((last - s16) & 0xFFFF)
 
     def _reference(self, seq: int, credits: int) -> None:
+        if self._written_at and self._written_at[0][0] <= seq:  # the device has had every byte up to seq
+            while self._written_at and self._written_at[0][0] <= seq:
+                self.bytes_answered = self._written_at.popleft()[1]
+            self._t_answered = self.clock()
         if seq < self._ref_seq:
             return  # an older reply than the one in use
         self._ref_seq, self._ref_credits = seq, credits
@@ -362,38 +416,62 @@ class Session:
 
     # ---- reconnect
     def _reconnect(self, exc: Exception) -> None:
+        """Open and handshake again, with backoff, until it works (return), reconnect_timeout
+        passes or the run's deadline comes (DeviceGone). A KeyboardInterrupt while waiting goes
+        through (the caller ends the run)."""
         if not self.reconnect_enabled:
             raise DeviceGone(str(exc)) from None
         self._drop_transport()
         if self.pending is None and self.last_cells is not None:
             self.submit(self.last_cells, keepalive=True)  # the picture comes back after replug
-        deadline = self.clock() + self.reconnect_timeout
+        self.away_since = self.clock()
+        give_up = self.away_since + self.reconnect_timeout
+        run_ends = self.deadline is not None and self.deadline < give_up
+        if run_ends:
+            give_up = self.deadline
         delay, most = self.backoff
         last = exc
-        while self.clock() < deadline:
-            time.sleep(min(delay, max(0.0, deadline - self.clock())))
-            delay = min(delay * 2, most)
-            try:
-                self.transport = self._open_transport()
-                self._handshake()
-            except InBootloader:
-                self._drop_transport()  # it came back as a bootloader: streaming stops, nothing to close
-                raise
-            except (PortUnavailable, NoAnswer, TransportGone) as e:
-                self._drop_transport()
-                last = e
-                continue
-            self.reconnects += 1
-            try:
-                for msg in self._settings:
-                    self._write(wire(msg, self._next_seq()))
-            except TransportGone as e:
-                self._drop_transport()
-                last = e
-                continue
-            return
+        try:
+            while self.clock() < give_up:
+                self._wait(min(self.clock() + delay, give_up))
+                delay = min(delay * 2, most)
+                error = self._try_reopen(give_up)
+                if error is None:
+                    return
+                last = error
+        finally:
+            self.away_since = None
+        if run_ends:
+            raise DeviceGone(f"the device went away and had not come back when the run ended ({last})")
         raise DeviceGone(f"the device went away and did not come back within {self.reconnect_timeout:g} s "
                          f"({last})")
+
+    def _wait(self, until: float) -> None:
+        """Sleep until `until` in short slices, telling on_wait (the status line) each time."""
+        while True:
+            if self.on_wait is not None:
+                self.on_wait(self)
+            left = until - self.clock()
+            if left <= 0:
+                return
+            time.sleep(min(left, 0.25))
+
+    def _try_reopen(self, give_up: float) -> Exception | None:
+        """One attempt to reopen the link, waiting for INFO until give_up at most; None when the
+        panel is back and has its settings again, else why not."""
+        try:
+            self.transport = self._open_transport()
+            self._handshake(give_up)
+            for msg in self._settings:
+                self._write(wire(msg, self._next_seq()))
+        except InBootloader:
+            self._drop_transport()  # it came back as a bootloader: streaming stops, nothing to close
+            raise
+        except (PortUnavailable, NoAnswer, TransportGone) as e:
+            self._drop_transport()
+            return e
+        self.reconnects += 1
+        return None
 
     # ---- the end
     def drain(self, timeout: float = 1.0) -> None:
@@ -402,9 +480,13 @@ class Session:
         while self.clock() < deadline and (self.pending is not None or self.in_flight):
             self.pump(min(deadline, self.clock() + 0.01))
 
-    def close(self, black: bool = True, timeout: float = 1.0) -> None:
+    def close(self, black: bool = True, timeout: float = 1.0, brightness: int | None = None) -> None:
+        """Drain, show black (unless not black), set brightness back (when given; its ACK is
+        awaited: brightness_restored), close the link. A device that goes away meanwhile is not
+        reconnected: the run is over."""
         if self.transport is None:
             return
+        self.reconnect_enabled = False
         try:
             self.drain(timeout)
             self.acked_before_close = self.frames_acked
@@ -414,12 +496,30 @@ class Session:
                 self.keepalive_s = None
                 self.submit(np.zeros((self.cells, 3), np.uint8), keepalive="exit")
                 self.drain(timeout)
+            if brightness is not None:
+                self.brightness_restored = False
+                seq = self._seq
+                self._write(wire(SetBrightness(int(brightness)), self._next_seq()))
+                deadline = self.clock() + timeout
+                while self._ref_seq < seq and self.clock() < deadline:  # its ACK (or NAK) names seq
+                    self.pump(min(deadline, self.clock() + 0.01))
+                self.brightness_restored = self._ref_seq >= seq
         except (DeviceGone, TransportGone):
             pass
         finally:
             self._drop_transport()
 
+    def link_utilization(self, link_bytes_per_s: float | None) -> float | None:
+        """Bytes the device has provably received per second of the run, as a share of the link's
+        rate (None when the rate is unknown or nothing was answered yet)."""
+        if not link_bytes_per_s or self._t_answered is None:
+            return None
+        span = self._t_answered - self._t_first_write
+        return self.bytes_answered / span / link_bytes_per_s if span > 0 else None
+
     def summary(self, elapsed: float | None = None, link_bytes_per_s: float | None = None) -> dict:
+        """The figures of the run; elapsed (default: since open) is the time fps is over;
+        link_bytes_per_s the link's rate when known (for link_utilization)."""
         import numpy as np
 
         if elapsed is None:
@@ -438,8 +538,8 @@ class Session:
             "exit_frames": self.exit_frames,
             "fps": (self.frames_acked if self.acked_before_close is None else self.acked_before_close)
             / elapsed if elapsed > 0 else 0.0,
-            "link_utilization": (self.bytes_written / elapsed / link_bytes_per_s
-                                 if link_bytes_per_s and elapsed > 0 else None),
+            "link_utilization": self.link_utilization(link_bytes_per_s),
+            "link_rate_bytes_per_s": link_bytes_per_s or None,
             "latency_ms": {"p50": float(np.percentile(lat, 50)) if len(lat) else None,
                            "p99": float(np.percentile(lat, 99)) if len(lat) else None},
             "bytes_written": self.bytes_written,
