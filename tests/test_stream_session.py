@@ -296,3 +296,18 @@ def test_another_layout_is_refused_unless_forced_and_silence_is_no_answer():
     with pytest.raises(NoAnswer, match="looped back") as looped:
         quiet.open()
     assert not isinstance(looped.value, WrongPanel)
+
+
+def test_latency_percentiles_are_numpys():
+    import random
+
+    import numpy as np
+
+    from latpanel.stream.session import percentile
+
+    rng = random.Random(7)
+    for n in (1, 2, 3, 10, 101, 1000):
+        values = sorted(rng.uniform(0, 50) for _ in range(n))
+        for p in (0, 1, 50, 99, 100):
+            assert percentile(values, p) == pytest.approx(float(np.percentile(values, p)), rel=1e-12, abs=1e-12)
+    assert percentile([], 50) is None

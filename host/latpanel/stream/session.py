@@ -45,6 +45,17 @@ from .transport import PortUnavailable, Transport, TransportGone
 NO_FRAME = 0xFFFF
 
 
+def percentile(ordered: list[float], p: float) -> float | None:
+    """numpy.percentile's default (linear between the two nearest ranks) of sorted values; None for
+    none. Here rather than numpy's, which imports numpy.ma: a twentieth of a second at every start."""
+    if not ordered:
+        return None
+    k = (len(ordered) - 1) * p / 100
+    lo = int(k)
+    hi = min(lo + 1, len(ordered) - 1)
+    return ordered[lo] + (ordered[hi] - ordered[lo]) * (k - lo)
+
+
 class NoAnswer(Exception):
     """The port opened but nothing answered HELLO with INFO in time."""
 
@@ -520,11 +531,9 @@ class Session:
     def summary(self, elapsed: float | None = None, link_bytes_per_s: float | None = None) -> dict:
         """The figures of the run; elapsed (default: since open) is the time fps is over;
         link_bytes_per_s the link's rate when known (for link_utilization)."""
-        import numpy as np
-
         if elapsed is None:
             elapsed = self.clock() - self.t_open if self.t_open is not None else 0.0
-        lat = np.array(self.latencies) * 1000
+        lat = sorted(t * 1000 for t in self.latencies)
         return {
             "frames_submitted": self.frames_submitted,
             "frames_sent": self.frames_sent,
@@ -540,8 +549,7 @@ class Session:
             / elapsed if elapsed > 0 else 0.0,
             "link_utilization": self.link_utilization(link_bytes_per_s),
             "link_rate_bytes_per_s": link_bytes_per_s or None,
-            "latency_ms": {"p50": float(np.percentile(lat, 50)) if len(lat) else None,
-                           "p99": float(np.percentile(lat, 99)) if len(lat) else None},
+            "latency_ms": {"p50": percentile(lat, 50), "p99": percentile(lat, 99)},
             "bytes_written": self.bytes_written,
             "elapsed_s": elapsed,
             "reconnects": self.reconnects,

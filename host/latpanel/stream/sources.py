@@ -44,6 +44,12 @@ def _cv2():
     return cv2
 
 
+def to_rgb(bgr: np.ndarray) -> np.ndarray:
+    """OpenCV's BGR as a new contiguous RGB array (cvtColor: a tenth of the time of copying a
+    reversed view with numpy, which a 1080p frame feels at every start and every video frame)."""
+    return _cv2().cvtColor(bgr, _cv2().COLOR_BGR2RGB)
+
+
 class _quiet_stderr:
     """fd 2 to /dev/null for a while: FFmpeg inside OpenCV logs decoding trouble there itself, which
     would add lines to a one-line error."""
@@ -125,7 +131,7 @@ def read_image(path: str) -> np.ndarray:
     img = cv2.imread(path, cv2.IMREAD_COLOR)
     if img is None:
         raise UserError(f"{path}: not a readable picture")
-    return np.ascontiguousarray(img[:, :, ::-1])
+    return to_rgb(img)
 
 
 class VideoSource(_Primed):
@@ -153,7 +159,7 @@ class VideoSource(_Primed):
         ok, img = self._cap.read()
         if not ok or img is None:
             return None
-        return np.ascontiguousarray(img[:, :, ::-1])
+        return to_rgb(img)
 
     def rewind(self) -> bool:
         if self.camera:
@@ -317,7 +323,7 @@ def open_source(spec: str, *, cells: int, aspect: float = 1.0, size: tuple[int, 
     cv2 = _cv2()
     img = cv2.imread(spec, cv2.IMREAD_COLOR)
     if img is not None:
-        return StillSource(np.ascontiguousarray(img[:, :, ::-1]), spec)
+        return StillSource(to_rgb(img), spec)
     return VideoSource(spec, spec)
 
 
