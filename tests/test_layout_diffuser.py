@@ -6,7 +6,6 @@ LED is at least (wall + kerf) / 2 and its distance to the panel's outer edge at 
 (cells are Voronoi cells, so the bisectors are their edges). Distances between holes are point to
 segment distances. None of it uses the code that writes the SVG.
 """
-import json
 import math
 import re
 import xml.etree.ElementTree as ET
@@ -16,27 +15,11 @@ import numpy as np
 import pytest
 
 from latpanel.cli import main
+from layout_reference import document, leds_mm
 
 ROOT = Path(__file__).resolve().parents[1]
 NS = "{http://www.w3.org/2000/svg}"
 NUMBER = r"-?\d+(?:\.\d+)?"
-
-
-def document(name):
-    return json.loads((ROOT / "hw_layouts" / f"{name}.json").read_text())
-
-
-def leds_mm(doc):
-    """Every LED of the panel in panel mm (y up), by global index."""
-    n = doc["module"]["cells"]
-    g1, g2 = doc["module"]["lattice"]["g"]
-    s1, s2 = doc["module"]["lattice"]["shift"]
-    w, h = doc["module"]["size_mm"]
-    cols, rows = doc["modules"]["grid"]
-    order = [(c, r) for r in range(rows) for c in range(cols)]  # the shipped layouts use "rows"
-    assert doc["modules"]["order"] == "rows"
-    local = [(((i * g1 / n) + s1) % 1.0 * w, ((i * g2 / n) + s2) % 1.0 * h) for i in range(n)]
-    return np.array([(c * w + x, r * h + y) for c, r in order for x, y in local])
 
 
 def export_svg(tmp_path, name, *options):

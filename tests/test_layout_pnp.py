@@ -13,25 +13,13 @@ from pathlib import Path
 import pytest
 
 from latpanel.cli import main
+from layout_reference import document, lattice_points
 from latpanel.layout import validate
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ("hex256", "quad1024", "rect512")
 KICAD_COLUMNS = ["Ref", "Val", "Package", "PosX", "PosY", "Rot", "Side"]
 JLCPCB_COLUMNS = ["Designator", "Mid X", "Mid Y", "Layer", "Rotation"]
-
-
-def document(name):
-    return json.loads((ROOT / "hw_layouts" / f"{name}.json").read_text())
-
-
-def lattice_points(doc):
-    """(x, y) in mm of lattice index i in its module, straight from the layout's definition."""
-    n = doc["module"]["cells"]
-    g1, g2 = doc["module"]["lattice"]["g"]
-    s1, s2 = doc["module"]["lattice"]["shift"]
-    w, h = doc["module"]["size_mm"]
-    return [(((i * g1 / n) + s1) % 1.0 * w, ((i * g2 / n) + s2) % 1.0 * h) for i in range(n)]
 
 
 def read_kicad_pos(text):

@@ -399,15 +399,15 @@ def test_flash_force_of_another_layouts_image_is_reported_by_info(updated, image
     other.write_bytes(write_image(img.payload, img.board_id, int(hex_id, 16), img.firmware_version, img.load_address))
     port = f"sim://{QUAD}?speed=0&flash={updated}"
 
-    def latpanel(*args):
+    def run_cli(*args):
         return subprocess.run([sys.executable, "-m", "latpanel", *args], cwd=ROOT, capture_output=True, text=True,
                               timeout=120)
 
-    refused = latpanel("flash", str(other), "--port", port)
+    refused = run_cli("flash", str(other), "--port", port)
     assert refused.returncode == 2 and "--force" in refused.stderr
-    forced = latpanel("flash", str(other), "--port", port, "--force")
+    forced = run_cli("flash", str(other), "--port", port, "--force")
     assert forced.returncode == 0, forced.stderr
-    info = latpanel("info", "--port", port, "--json")
+    info = run_cli("info", "--port", port, "--json")
     assert info.returncode == 0, info.stderr
     reported = json.loads(info.stdout)
     assert reported["mode"] == "application" and reported["info"]["layout_id"] == hex_id
