@@ -63,6 +63,8 @@ demo: setup
 	$(LATPANEL) layout show hw_layouts/quad1024.json -o $(BUILD)/demo/quad1024.png
 	$(LATPANEL) layout export hw_layouts/quad1024.json --format svg -o $(BUILD)/demo/quad1024-diffuser.svg
 	$(LATPANEL) layout export hw_layouts/quad1024.json --format csv -o $(BUILD)/demo/quad1024-pnp.csv
+	$(LATPANEL) layout export hw_layouts/quad1024.json --format kicad-pos -o $(BUILD)/demo/quad1024-module.pos
+	$(LATPANEL) layout export hw_layouts/quad1024.json --format jlcpcb-cpl -o $(BUILD)/demo/quad1024-module-cpl.csv
 	$(LATPANEL) layout export hw_layouts/quad1024.json --format c -o $(BUILD)/demo/quad1024_layout.h
 	$(LATPANEL) lattice show --cells 576 --a 155 -o $(BUILD)/demo/L576-155.png
 	$(PY) -c 'from latpanel.resample.raster import main; main()' $(BUILD)/demo \
