@@ -133,7 +133,9 @@ def test_unwritable_outputs_are_refused_before_work(capsys, prefix, option, argv
     lambda d: ["lattice", "show", "--cells", "32", "--a", "7", "--height", "200", "-o", d / "a" / "b" / "x.png"],
     lambda d: ["sim", "--layout", HEX256, "--speed", "0", "--duration", "0.01", "--snapshot", d / "a" / "b" / "x.png",
                "--record", d / "a" / "c" / "r.npz"],
-], ids=["layout show", "layout export", "layout new", "lattice show", "sim"])
+    lambda d: ["stream", "pattern:bars", "--port", f"sim://{HEX256}", "--layout", HEX256, "--frames", "1",
+               "--preview", d / "a" / "b" / "x.png", "--dump", d / "a" / "c" / "x.npy"],
+], ids=["layout show", "layout export", "layout new", "lattice show", "sim", "stream"])
 def test_missing_folders_are_created_by_every_command(capsys, tmp_path, argv):
     args = [str(a) for a in argv(tmp_path)]
     assert main(args) == 0, capsys.readouterr().err
