@@ -97,10 +97,10 @@ def _check_port(port: str) -> None:
         except ValueError as exc:
             raise UserError(f"--port {port}: {exc}") from None
     elif port.startswith("usb:") or (port.startswith("hid:") and not port[4:].startswith(("path=", "/"))):
-        from .stream.transport import PortUnavailable, _parse_ids
+        from .stream.transport import PortUnavailable, parse_ids
 
         try:
-            _parse_ids(port[4:], port)
+            parse_ids(port[4:], port)
         except PortUnavailable as exc:
             raise UserError(str(exc)) from None
 

@@ -197,7 +197,9 @@ def _is_usb_timeout(exc: Exception) -> bool:
     return isinstance(exc, (usb.core.USBTimeoutError, TimeoutError))
 
 
-def _parse_ids(spec: str, port: str) -> tuple[int, int, str | None]:
+def parse_ids(spec: str, port: str) -> tuple[int, int, str | None]:
+    """(vid, pid, serial or None) of "VID:PID[:SERIAL]" in hex; PortUnavailable naming port when it
+    is not that form (`latpanel stream` checks a --port with it before any work)."""
     parts = spec.split(":")
     try:
         vid, pid = int(parts[0], 16), int(parts[1], 16)
@@ -215,7 +217,7 @@ def open_hid(port: str) -> HidTransport:
         if spec.startswith(("path=", "/")):
             dev.open_path(spec.removeprefix("path=").encode())
         else:
-            vid, pid, serial_no = _parse_ids(spec, port)
+            vid, pid, serial_no = parse_ids(spec, port)
             dev.open(vid, pid, serial_no)
         dev.set_nonblocking(False)
     except (OSError, IOError) as exc:
@@ -227,7 +229,7 @@ def open_bulk(port: str) -> BulkTransport:
     import usb.core
     import usb.util
 
-    vid, pid, serial_no = _parse_ids(port[4:], port)
+    vid, pid, serial_no = parse_ids(port[4:], port)
     try:
         devs = [d for d in usb.core.find(find_all=True, idVendor=vid, idProduct=pid)
                 if serial_no is None or usb.util.get_string(d, d.iSerialNumber) == serial_no]
