@@ -12,7 +12,7 @@ import pytest
 
 from latpanel.cli import main
 from latpanel.stream import discovery
-from own_ports import only_own_simulators
+from own_ports import only_own_simulators, start_sim
 
 ROOT = Path(__file__).resolve().parents[1]
 HEX256 = ROOT / "hw_layouts" / "hex256.json"
@@ -22,10 +22,8 @@ HEX256 = ROOT / "hw_layouts" / "hex256.json"
 def own_sim(monkeypatch):
     """A `latpanel sim` pty of this test's own; discovery sees it and nothing else on the machine
     (other simulators may be running: other tests, another clone's test run)."""
-    proc = subprocess.Popen([sys.executable, "-m", "latpanel", "sim", "--layout", str(HEX256)],
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, cwd=ROOT)
+    proc, pty = start_sim(HEX256)
     try:
-        pty = proc.stdout.readline().strip()
         assert pty.startswith("/dev/"), pty
         only_own_simulators(monkeypatch, pty)
         yield pty

@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 import pytest
 from test_stream_support import HEX256, QUAD1024, ROOT, TOL, Written, resampler, watch_panel
-from own_ports import only_own_simulators
+from own_ports import only_own_simulators, start_sim
 
 import latpanel.stream.transport as transport_mod
 from latpanel.cli import main
@@ -168,11 +168,7 @@ def test_progress_bar_on_a_terminal(capsys):
 
 @pytest.fixture
 def sim_pty():
-    proc = subprocess.Popen([*CLI, "sim", "--layout", str(HEX256)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, cwd=ROOT)
-    ready, _, _ = select.select([proc.stdout], [], [], 60)
-    assert ready
-    path = proc.stdout.readline().strip()
+    proc, path = start_sim(HEX256)
     yield path
     proc.send_signal(signal.SIGTERM)
     proc.communicate(timeout=30)

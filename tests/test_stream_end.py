@@ -17,6 +17,7 @@ import time
 import cv2
 import numpy as np
 import pytest
+from own_ports import start_sim
 from test_stream_support import HEX256, QUAD1024, ROOT, TOL, RunnerTransport, resampler
 
 import latpanel.stream.transport as transport_mod
@@ -190,11 +191,7 @@ def test_reconnecting_stops_at_the_sessions_deadline_and_tells_on_wait():
 
 @pytest.fixture
 def sim_process():
-    proc = subprocess.Popen([*CLI, "sim", "--layout", str(HEX256)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, cwd=ROOT)
-    ready, _, _ = select.select([proc.stdout], [], [], 60)
-    assert ready
-    path = proc.stdout.readline().strip()
+    proc, path = start_sim(HEX256)
     yield proc, path
     if proc.poll() is None:
         proc.send_signal(signal.SIGTERM)
