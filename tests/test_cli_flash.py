@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from latpanel import cli_flash
+from latpanel.cli import flash as cli_flash
 from latpanel.cli import main
 from latpanel.flash.image import read_image, write_image
 from latpanel.protocol import Packet, StreamDecoder

@@ -167,6 +167,35 @@ def test_out_of_range_fields_are_bad_values():
         assert info.value.code == ErrorCode.BAD_VALUE
 
 
+def test_messages_behave_as_immutable_records():
+    """What the message classes promise without being dataclasses: positional or keyword fields
+    with defaults, refusal of unknown, doubled or missing fields, immutability, value equality and
+    hashing, a repr that rebuilds the message, and match by position."""
+    from latpanel.protocol.messages import Ping, SetScan, as_dict, field_names
+
+    a = SetScan(8, 1, lsb_ns=100, blank_ns=20)
+    assert a == SetScan(bit_depth=8, dither=1, lsb_ns=100, blank_ns=20) and a != SetScan(8, 1, 100, 21)
+    assert hash(a) == hash(SetScan(8, 1, 100, 20)) and len({a, SetScan(8, 1, 100, 20)}) == 1
+    assert a != Present(8, 1, 100) and eval(repr(a)) == a
+    assert field_names(a) == field_names(SetScan) == ("bit_depth", "dither", "lsb_ns", "blank_ns")
+    assert as_dict(a) == {"bit_depth": 8, "dither": 1, "lsb_ns": 100, "blank_ns": 20}
+    assert Ping() == Ping(b"") and Ping().data == b""
+    assert as_dict(Slot(1, 2, 3, 4, 5, 1, 0, [(0, 16, 7)]))["sectors"] == [{"offset": 0, "size": 16, "crc": 7}]
+    for make in (lambda: SetScan(8, 1, 100), lambda: SetScan(8, 1, 100, 20, 5), lambda: SetScan(8, 1, 100, x=1),
+                 lambda: SetScan(8, 1, 100, 20, bit_depth=8)):
+        with pytest.raises(TypeError):
+            make()
+    with pytest.raises(AttributeError):
+        a.dither = 0
+    with pytest.raises(AttributeError):
+        del a.dither
+    match a:
+        case SetScan(depth, dither, lsb, blank):
+            assert (depth, dither, lsb, blank) == (8, 1, 100, 20)
+        case _:
+            pytest.fail("SetScan did not match by position")
+
+
 # --- arbitrary input ---------------------------------------------------------------------------
 
 @SETTINGS

@@ -1,5 +1,4 @@
 """The Python codec against the shared vectors in protocol/vectors (the C codec passes the same)."""
-import dataclasses
 import json
 import random
 import subprocess
@@ -12,7 +11,7 @@ from latpanel.protocol import constants
 from latpanel.protocol.constants import ErrorCode, MsgType, Pattern, PixelFormat
 from latpanel.protocol.framing import FrameError, Packet, StreamDecoder, encode_packet, packet_bytes
 from latpanel.protocol.hid import REPORT_SIZE, HidDecoder, report_bytes, to_reports
-from latpanel.protocol.messages import MESSAGE_CLASSES, decode_packet, encode, wire
+from latpanel.protocol.messages import MESSAGE_CLASSES, decode_packet, encode, field_names, wire
 
 ROOT = Path(__file__).resolve().parents[1]
 VECTORS = ROOT / "protocol" / "vectors"
@@ -101,7 +100,7 @@ def test_every_message_type_has_a_vector_and_a_class():
 @pytest.mark.parametrize("vector", MESSAGES, ids=ids(MESSAGES))
 def test_message_fields_encode_to_payload_packet_and_wire(vector):
     msg = message_of(vector)
-    assert [f.name for f in dataclasses.fields(msg)] == list(vector["fields"])
+    assert list(field_names(msg)) == list(vector["fields"])
     payload = encode(msg)
     assert payload.hex() == vector["payload"]
     assert packet_bytes(vector["type"], vector["seq"], payload).hex() == vector["packet"]

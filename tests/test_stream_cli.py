@@ -133,7 +133,7 @@ def test_raw_rgb_on_stdin_through_a_subprocess(tmp_path):
 def test_progress_bar_on_a_terminal(capsys):
     import io
 
-    from latpanel.cli_stream import _Bar
+    from latpanel.cli.stream import _Bar
 
     class Tty(io.StringIO):
         def isatty(self):

@@ -269,13 +269,13 @@ def test_an_unpaced_simulator_reports_no_utilisation(capsys):
     assert s["link_utilization"] is None
     assert s["link_rate_bytes_per_s"] is None and s["link_rate_from"] is None
     assert s["link_rate_unknown"] == "an unpaced simulator"
-    from latpanel.cli_stream import summary_text
+    from latpanel.cli.stream import summary_text
 
     assert "link rate unknown (an unpaced simulator)" in summary_text(s)
 
 
 def test_which_rate_each_kind_of_port_has():
-    from latpanel.cli_stream import _link_rate
+    from latpanel.cli.stream import _link_rate
 
     master, slave = os.openpty()
     try:
@@ -292,7 +292,7 @@ def test_which_rate_each_kind_of_port_has():
 
 
 def test_summary_text_says_which_rate():
-    from latpanel.cli_stream import summary_text
+    from latpanel.cli.stream import summary_text
 
     s = {"frames_submitted": 1, "frames_sent": 1, "keepalives": 0, "exit_frames": 0, "frames_acked": 1,
          "frames_shown": 1, "frames_dropped": 0, "frames_naked": 0, "frames_unanswered": 0, "fps": 1.0,

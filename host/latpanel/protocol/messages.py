@@ -1,4 +1,4 @@
-"""One frozen dataclass per message, field names exactly as in the spec's MESSAGES table.
+"""One immutable class per message, field names exactly as in the spec's MESSAGES table.
 
 Fixed fields are packed little-endian without padding; a message may end in a tail that runs to
 the end of the payload: `data: bytes` (PING, PONG, FRAME_DATA, FLASH_WRITE; UPDATE_BEGIN's is exactly
@@ -8,11 +8,16 @@ message is made, so a message that exists can always be encoded.
 
     encode(msg) -> payload bytes       decode(type, payload) -> message
     wire(msg, seq) -> wire bytes       decode_packet(packet) -> message
+    field_names(msg or class)          as_dict(msg) -> {field: value}
+
+The classes are not dataclasses: generating 26 dataclasses cost about 30 ms of every `latpanel
+stream` start's own time; _Base gives them what the dataclasses gave (keyword or positional
+construction with defaults, frozen, ==, hash, repr, match by position) from one shared code path.
 """
 from __future__ import annotations
 
 import struct
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import ClassVar, Union
 
 from .constants import ENTER_BOOTLOADER_KEY, IMAGE_HEADER_SIZE, ErrorCode, MsgType
@@ -46,12 +51,15 @@ def _message(msg_type: MsgType, layout: str, tail: str | None = None, tail_size:
     the tail's exact byte length when it has one)."""
 
     def register(cls):
-        names = [f.name for f in fields(cls)]
+        names = tuple(cls.__dict__.get("__annotations__", {}))
         fixed = names[:-1] if tail else names
         assert len(fixed) == len(layout), cls
         assert tail is None or names[-1] == _TAIL_FIELD[tail], cls
         assert tail_size is None or tail == "bytes", cls
         cls.TYPE = msg_type
+        cls._FIELDS = names
+        cls._DEFAULTS = {name: cls.__dict__[name] for name in names if name in cls.__dict__}
+        cls.__match_args__ = names
         cls._STRUCT = struct.Struct("<" + layout)
         cls._FIXED = tuple(zip(fixed, layout))
         cls._TAIL = tail
@@ -64,10 +72,51 @@ def _message(msg_type: MsgType, layout: str, tail: str | None = None, tail_size:
 
 class _Base:
     TYPE: ClassVar[MsgType]
+    _FIELDS: ClassVar[tuple[str, ...]]
+    _DEFAULTS: ClassVar[dict[str, object]]
     _STRUCT: ClassVar[struct.Struct]
     _FIXED: ClassVar[tuple[tuple[str, str], ...]]
     _TAIL: ClassVar[str | None]
     _TAIL_SIZE: ClassVar[int | None]
+
+    def __init__(self, *args, **kwargs) -> None:
+        cls = type(self)
+        names = cls._FIELDS
+        if len(args) > len(names):
+            raise TypeError(f"{cls.__name__}() takes {len(names)} fields, {len(args)} given")
+        values = dict(cls._DEFAULTS)
+        values.update(zip(names, args))
+        for name, value in kwargs.items():
+            if name not in names:
+                raise TypeError(f"{cls.__name__}() has no field {name!r}")
+            if name in names[:len(args)]:
+                raise TypeError(f"{cls.__name__}() got field {name!r} twice")
+            values[name] = value
+        missing = [name for name in names if name not in values]
+        if missing:
+            raise TypeError(f"{cls.__name__}() is missing {', '.join(missing)}")
+        self.__dict__.update((name, values[name]) for name in names)
+        self.__post_init__()
+
+    def __setattr__(self, name: str, value) -> None:
+        raise AttributeError(f"{type(self).__name__} is immutable: cannot set {name!r}")
+
+    def __delattr__(self, name: str) -> None:
+        raise AttributeError(f"{type(self).__name__} is immutable: cannot delete {name!r}")
+
+    def _values(self) -> tuple:
+        return tuple(self.__dict__[name] for name in self._FIELDS)
+
+    def __eq__(self, other) -> bool:
+        if type(other) is not type(self):
+            return NotImplemented
+        return self._values() == other._values()
+
+    def __hash__(self) -> int:
+        return hash((type(self), self._values()))
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({', '.join(f'{n}={v!r}' for n, v in zip(self._FIELDS, self._values()))})"
 
     def __post_init__(self) -> None:
         for name, code in self._FIXED:
@@ -110,25 +159,21 @@ def _bits(code: str) -> int:
 # host -> device
 
 @_message(MsgType.HELLO, "B")
-@dataclass(frozen=True)
 class Hello(_Base):
     host_version: int
 
 
 @_message(MsgType.PING, "", "bytes")
-@dataclass(frozen=True)
 class Ping(_Base):
     data: bytes = b""
 
 
 @_message(MsgType.GET_STATS, "")
-@dataclass(frozen=True)
 class GetStats(_Base):
     pass
 
 
 @_message(MsgType.FRAME_DATA, "HBI", "bytes")
-@dataclass(frozen=True)
 class FrameData(_Base):
     frame_id: int
     format: int
@@ -137,7 +182,6 @@ class FrameData(_Base):
 
 
 @_message(MsgType.PRESENT, "HII")
-@dataclass(frozen=True)
 class Present(_Base):
     frame_id: int
     cells: int
@@ -145,13 +189,11 @@ class Present(_Base):
 
 
 @_message(MsgType.SET_BRIGHTNESS, "B")
-@dataclass(frozen=True)
 class SetBrightness(_Base):
     brightness: int
 
 
 @_message(MsgType.SET_LUT, "BB", "u16[]")
-@dataclass(frozen=True)
 class SetLut(_Base):
     channel: int
     first: int
@@ -159,19 +201,16 @@ class SetLut(_Base):
 
 
 @_message(MsgType.SET_POWER_LIMIT, "I")
-@dataclass(frozen=True)
 class SetPowerLimit(_Base):
     budget_ma: int
 
 
 @_message(MsgType.SET_BLANK_TIMEOUT, "I")
-@dataclass(frozen=True)
 class SetBlankTimeout(_Base):
     timeout_ms: int
 
 
 @_message(MsgType.SET_SCAN, "BBHH")
-@dataclass(frozen=True)
 class SetScan(_Base):
     bit_depth: int
     dither: int
@@ -180,7 +219,6 @@ class SetScan(_Base):
 
 
 @_message(MsgType.TEST_PATTERN, "BBBBHI")
-@dataclass(frozen=True)
 class TestPattern(_Base):
     __test__ = False  # not a pytest test class, despite the name
 
@@ -195,31 +233,26 @@ class TestPattern(_Base):
 # host -> device: firmware update (SPEC section 8)
 
 @_message(MsgType.ENTER_BOOTLOADER, "I")
-@dataclass(frozen=True)
 class EnterBootloader(_Base):
     key: int = ENTER_BOOTLOADER_KEY
 
 
 @_message(MsgType.GET_SLOT, "H")
-@dataclass(frozen=True)
 class GetSlot(_Base):
     first: int = 0
 
 
 @_message(MsgType.UPDATE_BEGIN, "", "bytes", IMAGE_HEADER_SIZE)
-@dataclass(frozen=True)
 class UpdateBegin(_Base):
     data: bytes  # the image's .lpfw header, byte for byte
 
 
 @_message(MsgType.FLASH_ERASE, "I")
-@dataclass(frozen=True)
 class FlashErase(_Base):
     offset: int
 
 
 @_message(MsgType.FLASH_WRITE, "II", "bytes")
-@dataclass(frozen=True)
 class FlashWrite(_Base):
     offset: int
     data_crc: int
@@ -227,19 +260,16 @@ class FlashWrite(_Base):
 
 
 @_message(MsgType.UPDATE_VERIFY, "")
-@dataclass(frozen=True)
 class UpdateVerify(_Base):
     pass
 
 
 @_message(MsgType.BOOT, "")
-@dataclass(frozen=True)
 class Boot(_Base):
     pass
 
 
 @_message(MsgType.RESET, "")
-@dataclass(frozen=True)
 class Reset(_Base):
     pass
 
@@ -247,7 +277,6 @@ class Reset(_Base):
 # device -> host
 
 @_message(MsgType.INFO, "BBHIIIHHBBBB")
-@dataclass(frozen=True)
 class Info(_Base):
     protocol_version: int
     flags: int
@@ -264,13 +293,11 @@ class Info(_Base):
 
 
 @_message(MsgType.PONG, "", "bytes")
-@dataclass(frozen=True)
 class Pong(_Base):
     data: bytes = b""
 
 
 @_message(MsgType.STATS, "IIIIIIIIIHIBBBB")
-@dataclass(frozen=True)
 class Stats(_Base):
     frames_received: int
     frames_shown: int
@@ -290,7 +317,6 @@ class Stats(_Base):
 
 
 @_message(MsgType.ACK, "HBBH")
-@dataclass(frozen=True)
 class Ack(_Base):
     acked_seq: int
     acked_type: int
@@ -299,7 +325,6 @@ class Ack(_Base):
 
 
 @_message(MsgType.NAK, "HBBBH")
-@dataclass(frozen=True)
 class Nak(_Base):
     acked_seq: int
     acked_type: int
@@ -309,7 +334,6 @@ class Nak(_Base):
 
 
 @_message(MsgType.CREDIT, "HBHI")
-@dataclass(frozen=True)
 class Credit(_Base):
     last_seq: int
     credits: int
@@ -318,7 +342,6 @@ class Credit(_Base):
 
 
 @_message(MsgType.SLOT, "HIBIIHH", "sectors")
-@dataclass(frozen=True)
 class Slot(_Base):
     acked_seq: int
     slot_size: int
@@ -384,6 +407,19 @@ def decode(type_: int, payload: bytes) -> Message:
 def decode_packet(packet: Packet) -> Message:
     """The message a decoded packet carries (its seq is the packet's, not part of the message)."""
     return decode(packet.type, packet.payload)
+
+
+def field_names(msg) -> tuple[str, ...]:
+    """A message's (or message class's) field names, in wire order."""
+    return msg._FIELDS
+
+
+def as_dict(msg: Message) -> dict:
+    """A message's fields by name; SLOT's sectors as {"offset", "size", "crc"} dicts."""
+    out = {name: getattr(msg, name) for name in msg._FIELDS}
+    if msg._TAIL == "sectors":
+        out["sectors"] = [{"offset": e.offset, "size": e.size, "crc": e.crc} for e in msg.sectors]
+    return out
 
 
 def wire(msg: Message, seq: int) -> bytes:

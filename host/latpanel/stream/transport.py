@@ -54,9 +54,8 @@ class SerialTransport(Transport):
     def __init__(self, port: str, baud: int = 2_000_000, write_timeout: float = 2.0) -> None:
         import serial
 
-        from ..cli_sim import _register_url_handler
+        from ..sim import serial_url  # noqa: F401  (registers sim://)
 
-        _register_url_handler()
         self.name = port
         try:
             self.serial = serial.serial_for_url(port, baudrate=baud, timeout=READ_POLL_S, write_timeout=write_timeout)

@@ -3,15 +3,14 @@ commands' one-line errors: a malformed URL or setting is the user's (UserError, 
 that cannot be opened a failure (RuntimeFailure, exit 1)."""
 from __future__ import annotations
 
-from .errors import RuntimeFailure, UserError
+from ..errors import RuntimeFailure, UserError
 
 
 def open_port(port: str, baud: int, *, timeout: float, write_timeout: float):
     import serial
 
-    from .cli_sim import _register_url_handler
+    from ..sim import serial_url  # noqa: F401  (registers sim://)
 
-    _register_url_handler()
     try:
         return serial.serial_for_url(port, baudrate=baud, timeout=timeout, write_timeout=write_timeout)
     except ValueError as exc:

@@ -6,15 +6,15 @@ import json
 import re
 import sys
 
-from .errors import UserError
-from .outputs import PICTURE, formats_text
+from ..errors import UserError
+from ..outputs import PICTURE, formats_text
 
 EXPORT_FORMATS = {"c": ".h", "csv": ".csv", "kicad-pos": ".pos", "jlcpcb-cpl": ".csv", "svg": ".svg"}  # -o's extension
 
 
-def register(groups) -> None:
-    layout = groups.add_parser("layout", help="hardware layout files: check, new, show, export",
-                               description="Hardware layout files: one strict JSON document per panel.")
+def configure(layout) -> None:
+    """The `latpanel layout` parser's options and handler."""
+    layout.description = "Hardware layout files: one strict JSON document per panel."
     commands = layout.add_subparsers(dest="command", metavar="COMMAND", parser_class=type(layout))
     commands.required = True
 
@@ -124,8 +124,8 @@ def _report_invalid(exc) -> int:
 
 
 def _check(args) -> int:
-    from .layout import LayoutInvalid, load_layout
-    from .layout.report import summary, text
+    from ..layout import LayoutInvalid, load_layout
+    from ..layout.report import summary, text
 
     try:
         layout = load_layout(args.file)
@@ -136,7 +136,7 @@ def _check(args) -> int:
         return _report_invalid(exc)
     fit = None
     if args.board is not None:
-        from .layout.board_budget import budget
+        from ..layout.board_budget import budget
 
         fit = budget(layout, args.board)
         if fit.over():
@@ -156,20 +156,20 @@ def _check(args) -> int:
 
 
 def _write(path: str, text: str) -> None:
-    from .outputs import write_text
+    from ..outputs import write_text
 
     write_text(path, text)
 
 
 def _new(args) -> int:
-    from .layout import LayoutInvalid, validate
-    from .layout.checks import is_power_of_two
-    from .layout.colours import default_color_order
-    from .layout.jsonfmt import dumps
-    from .layout.new import new_document
-    from .layout.schema import limit
-    from .outputs import check_output, write_text
-    from .progress import Progress
+    from ..layout import LayoutInvalid, validate
+    from ..layout.checks import is_power_of_two
+    from ..layout.colours import default_color_order
+    from ..layout.jsonfmt import dumps
+    from ..layout.new import new_document
+    from ..layout.schema import limit
+    from ..outputs import check_output, write_text
+    from ..progress import Progress
 
     # the schema's limits first: a search for a layout the schema refuses would be wasted work
     most_cells, most_modules = limit("module", "cells"), limit("modules", "grid")
@@ -199,7 +199,7 @@ def _new(args) -> int:
     except LayoutInvalid as exc:
         raise UserError("these options give an invalid layout: " + "; ".join(exc.problems)) from None
     write_text(path, dumps(doc) + "\n", exclusive=not args.force)
-    from .layout.report import warnings
+    from ..layout.report import warnings
 
     for line in warnings(layout):
         print(f"latpanel: warning: {path}: {line}", file=sys.stderr)
@@ -208,9 +208,9 @@ def _new(args) -> int:
 
 
 def _show(args) -> int:
-    from .layout import LayoutInvalid, load_layout
-    from .layout.draw import picture_size, write_png
-    from .outputs import PICTURE, check_output, check_picture_size
+    from ..layout import LayoutInvalid, load_layout
+    from ..layout.draw import picture_size, write_png
+    from ..outputs import PICTURE, check_output, check_picture_size
 
     check_output(args.output, "-o", PICTURE)
     if not args.scale > 0:
@@ -231,8 +231,8 @@ def _show(args) -> int:
 
 
 def _export(args) -> int:
-    from .layout import LayoutInvalid, load_layout
-    from .outputs import check_output
+    from ..layout import LayoutInvalid, load_layout
+    from ..outputs import check_output
 
     walls = _export_walls(args)
     check_output(args.output, "-o", (EXPORT_FORMATS[args.format],))
@@ -241,22 +241,22 @@ def _export(args) -> int:
     except LayoutInvalid as exc:
         return _report_invalid(exc)
     if args.format == "c":
-        from .layout.export_c import header
+        from ..layout.export_c import header
 
         text = header(layout)
     elif args.format == "csv":
-        from .layout.export_csv import pick_and_place
+        from ..layout.export_csv import pick_and_place
 
         text = pick_and_place(layout)
     elif args.format in ("kicad-pos", "jlcpcb-cpl"):
-        from .layout.export_pnp import jlcpcb_cpl, kicad_pos, overhang_warning
+        from ..layout.export_pnp import jlcpcb_cpl, kicad_pos, overhang_warning
 
         text = kicad_pos(layout) if args.format == "kicad-pos" else jlcpcb_cpl(layout)
         warning = overhang_warning(layout)
         if warning:
             print(f"latpanel: warning: {args.file}: {warning}", file=sys.stderr)
     else:
-        from .layout.export_svg import svg
+        from ..layout.export_svg import svg
 
         text = svg(layout, args.style or "walls", walls)
     _write(args.output, text)
@@ -275,7 +275,7 @@ def _export_walls(args):
         if len(given) > 1:
             raise UserError(f"{given[-1]}: only for --style walls (outlines have no walls)")
         return None
-    from .layout.export_svg import DEFAULT_WALL_MM, Walls
+    from ..layout.export_svg import DEFAULT_WALL_MM, Walls
 
     wall = DEFAULT_WALL_MM if args.wall is None else args.wall
     for name, value in (("--wall", wall), ("--frame", args.frame)):

@@ -4,9 +4,9 @@ from __future__ import annotations
 import json
 from fractions import Fraction
 
-from .cli_types import positive
-from .errors import UserError
-from .outputs import MAX_PICTURE_PX, PICTURE, formats_text
+from .arg_types import positive
+from ..errors import UserError
+from ..outputs import MAX_PICTURE_PX, PICTURE, formats_text
 
 MAX_SEARCH_CELLS = 1 << 26  # the Korobov search holds n/2 int64 values per array: ~0.5 GB here
 MAX_NET_BASE = 128  # 0.1 s here: O(b^2) per candidate (bench/lattice_net.py)
@@ -14,7 +14,7 @@ MIN_HEIGHT_PX = 100  # lattice show: 40 px margins around at least 20 px of latt
 
 
 def parse_aspect(text: str):
-    from .lattice.norm import Aspect
+    from ..lattice.norm import Aspect
 
     parts = text.replace("x", ":").split(":")
     try:
@@ -33,10 +33,10 @@ def parse_pair(text: str, what: str, kind=int):
         raise UserError(f"{what} {text!r}: expected two comma-separated numbers") from None
 
 
-def register(groups) -> None:
-    lattice = groups.add_parser("lattice", help="rank-1 lattice geometry and searches",
-                                description="Rank-1 lattice geometry: maximized-minimum-distance "
-                                            "searches, (0,2,2)-nets, pictures.")
+def configure(lattice) -> None:
+    """The `latpanel lattice` parser's options and handler."""
+    lattice.description = ("Rank-1 lattice geometry: maximized-minimum-distance "
+                           "searches, (0,2,2)-nets, pictures.")
     sub = lattice.add_subparsers(dest="command", metavar="SUBCOMMAND", parser_class=lattice.__class__)
     sub.required = True
 
@@ -78,8 +78,8 @@ def register(groups) -> None:
 
 
 def _search(n: int, family: str, aspect):
-    from .lattice import search
-    from .progress import Progress
+    from ..lattice import search
+    from ..progress import Progress
 
     if n < 2:
         raise UserError(f"--cells {n}: a lattice needs at least 2 points")
@@ -109,7 +109,7 @@ def _print(report: dict, as_json: bool) -> None:
 
 
 def cmd_search(args) -> int:
-    from .lattice import Rank1Lattice
+    from ..lattice import Rank1Lattice
 
     aspect = parse_aspect(args.aspect)
     result = _search(args.cells, args.family, aspect)
@@ -120,15 +120,15 @@ def cmd_search(args) -> int:
 
 
 def cmd_net(args) -> int:
-    from .lattice import Rank1Lattice
-    from .lattice.nets import net_search
+    from ..lattice import Rank1Lattice
+    from ..lattice.nets import net_search
 
     if args.base < 2:
         raise UserError(f"--base {args.base}: a net needs base 2 or more")
     if args.base > MAX_NET_BASE:
         raise UserError(f"--base {args.base}: limited to {MAX_NET_BASE} (the search is O(b^2) for each of "
                         "up to b^2/2 candidates)")
-    from .progress import Progress
+    from ..progress import Progress
 
     # one bar: the b^2 minimum distances, then the candidates (it jumps to the end at the first net)
     with Progress(f"(0,2,2)-net search b={args.base}") as progress:
@@ -143,9 +143,9 @@ def cmd_net(args) -> int:
 
 
 def cmd_show(args) -> int:
-    from .lattice import Rank1Lattice, fibonacci
-    from .lattice.draw import draw_lattice
-    from .outputs import check_output, check_picture_size
+    from ..lattice import Rank1Lattice, fibonacci
+    from ..lattice.draw import draw_lattice
+    from ..outputs import check_output, check_picture_size
 
     check_output(args.output, "-o", PICTURE)
     aspect = parse_aspect(args.aspect)

@@ -4,9 +4,9 @@ from __future__ import annotations
 import json
 import time
 
-from .cli_types import positive
-from .errors import RuntimeFailure
-from .flash.image import version_text
+from .arg_types import positive
+from ..errors import RuntimeFailure
+from ..flash.image import version_text
 
 DEFAULT_BAUD = 2_000_000  # the STM32F4 port's default (LP_STM32_BAUD); ignored by ptys and sockets
 RETRY_S = 0.5  # HELLO and GET_STATS are resent this often until both are answered
@@ -16,13 +16,12 @@ INFO_FLAGS = {0: "bootloader present", 1: "bootloader running"}
 STATS_FLAGS = {0: "timing lowered", 1: "power limited", 2: "blanked by timeout", 3: "test pattern on"}
 
 
-def register(groups) -> None:
-    info = groups.add_parser(
-        "info", help="show a panel's INFO and STATS",
-        description="Open the panel's link, send HELLO and GET_STATS and print what the panel answers "
-                    "(INFO: board, firmware, layout id, sizes; STATS: frame and error counters). A device "
-                    "in its bootloader shows the bootloader's version and the installed image (GET_SLOT) "
-                    "instead of STATS. Exit 1 when there is no answer within the timeout.")
+def configure(info) -> None:
+    """The `latpanel info` parser's options and handler."""
+    info.description = ("Open the panel's link, send HELLO and GET_STATS and print what the panel answers "
+                        "(INFO: board, firmware, layout id, sizes; STATS: frame and error counters). A device "
+                        "in its bootloader shows the bootloader's version and the installed image (GET_SLOT) "
+                        "instead of STATS. Exit 1 when there is no answer within the timeout.")
     info.add_argument("--port", required=True, metavar="PORT",
                       help="serial port or pyserial URL, e.g. /dev/ttyUSB0, /dev/pts/3, socket://host:7000, or auto "
                            "(the one device that answers: a panel or a bootloader)")
@@ -42,12 +41,12 @@ def query(port: str, timeout: float, baud: int = DEFAULT_BAUD):
     An application is asked for STATS (slot None), a bootloader for its SLOT (stats None)."""
     import serial
 
-    from .cli_port import open_port
-    from .protocol import PROTOCOL_VERSION, StreamDecoder, decode_packet, wire
-    from .protocol.constants import ErrorCode, InfoFlag, MsgType
-    from .protocol.errors import ProtocolError
-    from .protocol.framing import FrameError
-    from .protocol.messages import GetSlot, GetStats, Hello, Info, Nak, Slot, Stats
+    from .port import open_port
+    from ..protocol import PROTOCOL_VERSION, StreamDecoder, decode_packet, wire
+    from ..protocol.constants import ErrorCode, InfoFlag, MsgType
+    from ..protocol.errors import ProtocolError
+    from ..protocol.framing import FrameError
+    from ..protocol.messages import GetSlot, GetStats, Hello, Info, Nak, Slot, Stats
 
     link = open_port(port, baud, timeout=0.05, write_timeout=timeout)
     decoder = StreamDecoder(1024)  # SPEC: hosts accept device packets up to 1024 payload bytes
@@ -119,7 +118,7 @@ def flags_dict(flags: int) -> dict:
 
 
 def as_dict(info, stats, slot=None) -> dict:
-    from dataclasses import asdict
+    from ..protocol.messages import as_dict as asdict
 
     i = asdict(info)
     i["layout_id"] = f"{info.layout_id:08x}"
@@ -202,7 +201,7 @@ def bootloader_text(port: str, info, slot) -> str:
 def _info(args) -> int:
     port = args.port
     if port == "auto":
-        from .stream.discovery import pick_any
+        from ..stream.discovery import pick_any
 
         port = pick_any(min(args.timeout, 1.0))
     info, stats, slot = query(port, args.timeout, args.baud)

@@ -1,21 +1,19 @@
 """`latpanel sim`: the software panel (firmware core + virtual board) on a pseudo-terminal."""
 from __future__ import annotations
 
-from .cli_types import number, probability
-from .errors import RuntimeFailure, UserError
-from .outputs import PICTURE, formats_text
+from .arg_types import number, probability
+from ..errors import RuntimeFailure, UserError
+from ..outputs import PICTURE, formats_text
 
 
-def register(groups) -> None:
-    _register_url_handler()
-    sim = groups.add_parser(
-        "sim", help="run a simulated panel on a pseudo-terminal",
-        description="Start the simulated panel for a layout (the real firmware core on a virtual board) "
-                    "behind a pseudo-terminal. The pty's path is the first line on stdout; open it like a "
-                    "serial port (e.g. latpanel info --port PATH). Runs until SIGINT or SIGTERM (or "
-                    "--duration), then writes the requested outputs. With --flash-file the board has a bootloader "
-                    "whose logic (erase, write, verify, which image boots) runs on that file. In-process, "
-                    "pyserial's URL sim://LAYOUT.json?baud=B&ber=P&drop=P&latency=S&seed=N&flash=PATH does the same.")
+def configure(sim) -> None:
+    """The `latpanel sim` parser's options and handler."""
+    sim.description = ("Start the simulated panel for a layout (the real firmware core on a virtual board) "
+                       "behind a pseudo-terminal. The pty's path is the first line on stdout; open it like a "
+                       "serial port (e.g. latpanel info --port PATH). Runs until SIGINT or SIGTERM (or "
+                       "--duration), then writes the requested outputs. With --flash-file the board has a bootloader "
+                       "whose logic (erase, write, verify, which image boots) runs on that file. In-process, "
+                       "pyserial's URL sim://LAYOUT.json?baud=B&ber=P&drop=P&latency=S&seed=N&flash=PATH does the same.")
     sim.add_argument("--layout", required=True, metavar="FILE", help="the panel's layout file (hw_layouts/*.json)")
     sim.add_argument("--board-layout", metavar="FILE",
                      help="the board's layout when it differs from the firmware's (default: the same file)")
@@ -59,19 +57,10 @@ def register(groups) -> None:
     sim.set_defaults(handler=_sim)
 
 
-def _register_url_handler() -> None:
-    """pyserial finds sim:// through latpanel.sim.protocol_sim (what latpanel.sim.serial_url does,
-    without importing latpanel.sim here: `latpanel --help` stays fast)."""
-    import serial
-
-    if "latpanel.sim" not in serial.protocol_handler_packages:
-        serial.protocol_handler_packages.append("latpanel.sim")
-
-
 def _sim(args) -> int:
-    from .layout.load import load_layout
+    from ..layout.load import load_layout
 
-    from .outputs import PICTURE, VIDEO, check_output, check_picture_size
+    from ..outputs import PICTURE, VIDEO, check_output, check_picture_size
 
     layout = load_layout(args.layout)  # UserError (exit 2) when missing or invalid
     if args.board_layout:
@@ -90,13 +79,13 @@ def _sim(args) -> int:
         k = 2 if args.beside_source else 1
         check_picture_size(k * pw * args.scale, ph * args.scale, f"--scale {args.scale:g}")
     if args.flash_file:
-        from .sim.engine import check_flash_file
+        from ..sim.engine import check_flash_file
 
         check_flash_file(args.flash_file)  # UserError (exit 2) before anything is built
 
-    from .sim import output, pty
-    from .sim.link import NS, LinkConfig
-    from .sim.runner import SimRunner
+    from ..sim import output, pty
+    from ..sim.link import NS, LinkConfig
+    from ..sim.runner import SimRunner
 
     config = LinkConfig(baud=args.baud or None, latency_ns=int(round(args.latency * NS)), ber=args.ber,
                         drop=args.drop, seed=args.seed)

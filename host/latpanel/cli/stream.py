@@ -5,32 +5,31 @@ import json
 import sys
 import time
 
-from .cli_types import byte, positive
-from .errors import RuntimeFailure, UserError
-from .outputs import PICTURE, formats_text
+from .arg_types import byte, positive
+from ..errors import RuntimeFailure, UserError
+from ..outputs import PICTURE, formats_text
 
 DEFAULT_BAUD = 2_000_000
 DEFAULT_FPS = 30.0  # for sources without a frame rate of their own
 
 
-def register(groups) -> None:
-    st = groups.add_parser(
-        "stream", help="stream pictures, video, a camera or test patterns to a panel",
-        description="Resample each frame of SOURCE onto the layout's cells and stream it to the panel with "
-                    "credit-based flow control (newest frame wins: stale frames are dropped, never queued). "
-                    "SOURCE: an image or video file, camera:N, an image sequence glob ('dir/*.png'), - for raw "
-                    "RGB888 frames on stdin (--size WxH), or pattern:NAME (bars, gradient, checkerboard, "
-                    "zoneplate, walk, solid:RRGGBB). A still picture or static pattern (an image file, bars, "
-                    "gradient, checkerboard, zoneplate, solid:) is sent once and kept lit by the keep-alive, "
-                    "not resent at --fps: with --keep the command ends once it is on the LEDs and leaves it "
-                    "lit; without --keep it stays lit until Ctrl-C or --duration. Videos, image sequences and "
-                    "stdin end at their end (--loop starts videos and sequences again); cameras and "
-                    "pattern:walk run until Ctrl-C, --duration or --frames. At the end the panel shows black "
-                    "unless --keep, and a summary is printed, on every end (also Ctrl-C and a device that "
-                    "went away). Exit status 0; 1 when the device went away and did not come back (or the "
-                    "port cannot be opened, or nothing answers); 2 for bad input (also a panel that does not "
-                    "match the layout: another layout id without --force, cell count or protocol version); "
-                    "130 on Ctrl-C.")
+def configure(st) -> None:
+    """The `latpanel stream` parser's options and handler."""
+    st.description = ("Resample each frame of SOURCE onto the layout's cells and stream it to the panel with "
+                      "credit-based flow control (newest frame wins: stale frames are dropped, never queued). "
+                      "SOURCE: an image or video file, camera:N, an image sequence glob ('dir/*.png'), - for raw "
+                      "RGB888 frames on stdin (--size WxH), or pattern:NAME (bars, gradient, checkerboard, "
+                      "zoneplate, walk, solid:RRGGBB). A still picture or static pattern (an image file, bars, "
+                      "gradient, checkerboard, zoneplate, solid:) is sent once and kept lit by the keep-alive, "
+                      "not resent at --fps: with --keep the command ends once it is on the LEDs and leaves it "
+                      "lit; without --keep it stays lit until Ctrl-C or --duration. Videos, image sequences and "
+                      "stdin end at their end (--loop starts videos and sequences again); cameras and "
+                      "pattern:walk run until Ctrl-C, --duration or --frames. At the end the panel shows black "
+                      "unless --keep, and a summary is printed, on every end (also Ctrl-C and a device that "
+                      "went away). Exit status 0; 1 when the device went away and did not come back (or the "
+                      "port cannot be opened, or nothing answers); 2 for bad input (also a panel that does not "
+                      "match the layout: another layout id without --force, cell count or protocol version); "
+                      "130 on Ctrl-C.")
     st.add_argument("source", metavar="SOURCE")
     st.add_argument("--port", required=True, metavar="PORT",
                     help="serial port or pyserial URL (sim://LAYOUT.json?baud=B, /dev/ttyACM0), hid:VID:PID[:SERIAL] "
@@ -69,11 +68,12 @@ def register(groups) -> None:
                          "then ends once it is shown")
     st.set_defaults(handler=_stream)
 
-    ports = groups.add_parser(
-        "ports", help="list serial ports and HID devices, and the panels among them",
-        description="List serial ports, the ptys of running `latpanel sim` processes and HID devices, with "
-                    "VID/PID/serial; each one that answers HELLO within --timeout also shows its board and "
-                    "layout id (vendor-defined HID devices only are probed).")
+
+def configure_ports(ports) -> None:
+    """The `latpanel ports` parser's options and handler."""
+    ports.description = ("List serial ports, the ptys of running `latpanel sim` processes and HID devices, with "
+                         "VID/PID/serial; each one that answers HELLO within --timeout also shows its board and "
+                         "layout id (vendor-defined HID devices only are probed).")
     ports.add_argument("--json", action="store_true", help="print a JSON list")
     ports.add_argument("--timeout", type=positive(float), default=0.5, metavar="S",
                        help="seconds each port has to answer HELLO (default 0.5)")
@@ -87,7 +87,7 @@ def _check_port(port: str) -> None:
     parameter or no valid layout, a hid:/usb: form without VID:PID in hex (bad input, exit 2; a
     well-formed port that cannot be opened is a runtime failure, exit 1)."""
     if port.startswith("sim://"):
-        from .sim.protocol_sim import check_layout, parse_url
+        from ..sim.protocol_sim import check_layout, parse_url
 
         try:
             path, settings = parse_url(port)
@@ -97,7 +97,7 @@ def _check_port(port: str) -> None:
         except ValueError as exc:
             raise UserError(f"--port {port}: {exc}") from None
     elif port.startswith("usb:") or (port.startswith("hid:") and not port[4:].startswith(("path=", "/"))):
-        from .stream.transport import PortUnavailable, parse_ids
+        from ..stream.transport import PortUnavailable, parse_ids
 
         try:
             parse_ids(port[4:], port)
@@ -113,7 +113,7 @@ def _link_rate(port: str, baud: int) -> tuple[float | None, str | None, str | No
     if port.startswith(("hid:", "usb:")):
         return None, None, "USB"
     if port.startswith("sim://"):
-        from .sim.protocol_sim import parse_url
+        from ..sim.protocol_sim import parse_url
 
         settings = parse_url(port)[1]
         if settings.get("baud"):
@@ -230,8 +230,8 @@ def _open_session(session) -> None:
     """session.open() with the exit-status rule: the device is not the one the input describes
     (another layout, cell count, protocol version): UserError, 2; the port cannot be opened or
     nothing answers: RuntimeFailure, 1 (a bootloader answering is one already)."""
-    from .stream.session import NoAnswer, WrongPanel
-    from .stream.transport import PortUnavailable
+    from ..stream.session import NoAnswer, WrongPanel
+    from ..stream.transport import PortUnavailable
 
     try:
         session.open()
@@ -249,13 +249,13 @@ def run_stream(args, resampler=None, stdin=None, opener=None) -> tuple[dict, Bas
     transport opener (tests)."""
     import numpy as np
 
-    from .layout.load import load_layout
-    from .stream.pipeline import ToCells
-    from .stream.session import DeviceGone, InBootloader, Session, WrongPanel
-    from .stream.sources import StillSource, open_source, parse_size
-    from .stream.transport import open_transport
+    from ..layout.load import load_layout
+    from ..stream.pipeline import ToCells
+    from ..stream.session import DeviceGone, InBootloader, Session, WrongPanel
+    from ..stream.sources import StillSource, open_source, parse_size
+    from ..stream.transport import open_transport
 
-    from .outputs import check_output
+    from ..outputs import check_output
 
     # every output is checked before the stream: a run's preview is never lost at its end
     if args.preview:
@@ -274,7 +274,7 @@ def run_stream(args, resampler=None, stdin=None, opener=None) -> tuple[dict, Bas
         first = to_cells(source.read(), source.kind)  # a resampling problem shows before the port opens
         port = args.port
         if port == "auto":
-            from .stream.discovery import pick
+            from ..stream.discovery import pick
 
             port = pick(layout.layout_id, min(args.timeout, 1.0))
         link_rate, link_rate_from, link_rate_unknown = _link_rate(port, args.baud)
@@ -331,13 +331,13 @@ def run_stream(args, resampler=None, stdin=None, opener=None) -> tuple[dict, Bas
             if args.dump:
                 import io
 
-                from .outputs import write_bytes
+                from ..outputs import write_bytes
 
                 buf = io.BytesIO()
                 np.save(buf, np.stack(sent) if sent else np.zeros((0, cells, 3), np.uint8))
                 write_bytes(args.dump, buf.getvalue())
             if args.preview and sent:
-                from .sim.output import Pictures, write_png
+                from ..sim.output import Pictures, write_png
 
                 write_png(args.preview, Pictures(layout).compose(sent[-1]))
         except (UserError, RuntimeFailure) as exc:
@@ -385,7 +385,7 @@ def _stream(args) -> int:
 
 
 def _ports(args) -> int:
-    from .stream.discovery import discover
+    from ..stream.discovery import discover
 
     ports = discover(args.timeout, tuple(args.also))
     if args.json:

@@ -5,8 +5,8 @@ from __future__ import annotations
 import json
 import sys
 
-from .cli_types import positive
-from .errors import RuntimeFailure, UserError
+from .arg_types import positive
+from ..errors import RuntimeFailure, UserError
 
 DEFAULT_BAUD = 2_000_000  # the STM32F4 port's default (LP_STM32_BAUD); ignored by ptys and sim://
 PROBE_TIMEOUT = 0.5
@@ -15,22 +15,21 @@ PROBE_TIMEOUT = 0.5
 def _dfu_module():
     """latpanel.flash.dfu when it is installed (it brings --dfu), else None."""
     try:
-        from .flash import dfu
+        from ..flash import dfu
     except ImportError:
         return None
     return dfu if hasattr(dfu, "flash_dfu") and hasattr(dfu, "add_dfu_arguments") else None
 
 
-def register(groups) -> None:
-    fl = groups.add_parser(
-        "flash", help="install a firmware image (.lpfw) on a panel",
-        description="Install IMAGE on the panel on PORT: read its INFO, refuse an image for another board "
-                    "(always) or another layout (unless --force), switch it into its bootloader, erase and "
-                    "write only the sectors that differ, verify the whole image's CRC, boot it and read the "
-                    "new firmware version back. The previous firmware keeps running unless the update "
-                    "started; a cut-off update leaves the device in its bootloader, ready for another try. "
-                    "Exit 2 for an image that is wrong (truncated, bad CRC, other board or layout), 1 for "
-                    "device or link failures.")
+def configure(fl) -> None:
+    """The `latpanel flash` parser's options and handler."""
+    fl.description = ("Install IMAGE on the panel on PORT: read its INFO, refuse an image for another board "
+                      "(always) or another layout (unless --force), switch it into its bootloader, erase and "
+                      "write only the sectors that differ, verify the whole image's CRC, boot it and read the "
+                      "new firmware version back. The previous firmware keeps running unless the update "
+                      "started; a cut-off update leaves the device in its bootloader, ready for another try. "
+                      "Exit 2 for an image that is wrong (truncated, bad CRC, other board or layout), 1 for "
+                      "device or link failures.")
     fl.add_argument("image", metavar="IMAGE", help="the .lpfw file (make firmware writes build/firmware/*/latpanel.lpfw)")
     fl.add_argument("--port", metavar="PORT",
                     help="serial port or pyserial URL (/dev/ttyUSB0, a `latpanel sim` pty, sim://LAYOUT.json?flash=F), "
@@ -51,7 +50,7 @@ def register(groups) -> None:
 
 def load_image(path: str):
     """The checked image of a file; UserError (one line, naming the file) for anything wrong."""
-    from .flash.image import read_image
+    from ..flash.image import read_image
 
     try:
         with open(path, "rb") as f:
@@ -65,15 +64,15 @@ def load_image(path: str):
 
 
 def open_port(port: str, baud: int, write_timeout: float = 2.0):
-    from . import cli_port
-    from .flash.update import READ_POLL_S
+    from . import port as cli_port
+    from ..flash.update import READ_POLL_S
 
     return cli_port.open_port(port, baud, timeout=READ_POLL_S, write_timeout=write_timeout)
 
 
 def probe(port: str, baud: int, timeout: float = PROBE_TIMEOUT):
     """The INFO of the device on port, or None (no answer, cannot open). The bootloader answers too."""
-    from .flash.update import Client, Link
+    from ..flash.update import Client, Link
 
     try:
         p = open_port(port, baud)
@@ -97,8 +96,8 @@ def find_port(board_id: int, baud: int, timeout: float = PROBE_TIMEOUT) -> str:
     RuntimeFailure (exit 1), several a UserError (exit 2), as for the other commands' auto."""
     from concurrent.futures import ThreadPoolExecutor
 
-    from .flash.update import board_text
-    from .stream.discovery import serial_ports, sim_ptys
+    from ..flash.update import board_text
+    from ..stream.discovery import serial_ports, sim_ptys
 
     ports = [p["port"] for p in serial_ports() + sim_ptys()]
     with ThreadPoolExecutor(max_workers=max(1, min(16, len(ports)))) as pool:
@@ -140,8 +139,8 @@ def _interrupted(state: str) -> str:
 
 
 def _flash(args) -> int:
-    from .flash.update import Updater
-    from .progress import Progress
+    from ..flash.update import Updater
+    from ..progress import Progress
 
     image = load_image(args.image)  # a bad image is refused before any port is opened
     if getattr(args, "dfu", False):

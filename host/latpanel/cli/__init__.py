@@ -1,15 +1,17 @@
 """The `latpanel` command: argument parsing and the one place where errors become exit statuses.
 
-Subcommand groups live in cli_<group>.py, each with register(subparsers). Heavy modules (numpy,
-OpenCV) are imported inside the handlers, so `latpanel --help` and quick commands start fast.
+Each command's options live in latpanel/cli/<module>.py as configure(parser). Only the command
+given on the line has its module imported and its parser built (the others are a name and a line of
+help, enough for `latpanel --help` and for argparse's choice check), and heavy modules (numpy,
+OpenCV) are imported inside the handlers: a command's start-up pays for itself only.
 """
 from __future__ import annotations
 
 import argparse
 import sys
 
-from . import __version__
-from .errors import RuntimeFailure, UserError
+from .. import __version__
+from ..errors import RuntimeFailure, UserError
 
 
 class UsageError(UserError):
@@ -43,26 +45,45 @@ def _unrecognized(args, extras: list[str]) -> UsageError:
     return UsageError(f"{message} (see {command} --help)")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from . import cli_flash, cli_info, cli_lattice, cli_layout, cli_sim, cli_stream
+# name, module, configure function, the line of help `latpanel --help` shows
+COMMANDS = (
+    ("lattice", "lattice", "configure", "rank-1 lattice geometry and searches"),
+    ("layout", "layout", "configure", "hardware layout files: check, new, show, export"),
+    ("info", "info", "configure", "show a panel's INFO and STATS"),
+    ("sim", "sim", "configure", "run a simulated panel on a pseudo-terminal"),
+    ("stream", "stream", "configure", "stream pictures, video, a camera or test patterns to a panel"),
+    ("ports", "stream", "configure_ports", "list serial ports and HID devices, and the panels among them"),
+    ("flash", "flash", "configure", "install a firmware image (.lpfw) on a panel"),
+)
 
-    parser = _Parser(prog="latpanel", description=__doc__.splitlines()[0] if __doc__ else None)
-    parser.description = "Design, build and drive LED panels on rank-1 lattices."
+
+def _chosen(argv: list[str]) -> str | None:
+    """The command a command line names: its first word that is not an option (the top-level
+    parser's options, --help and --version, take no value)."""
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The parser for this command line: every command's options when argv is None (what the tests
+    and the docs inspect), else only the chosen command's."""
+    from importlib import import_module
+
+    parser = _Parser(prog="latpanel", description="Design, build and drive LED panels on rank-1 lattices.")
     parser.add_argument("--version", action="version", version=f"latpanel {__version__}")
     groups = parser.add_subparsers(dest="group", metavar="COMMAND", parser_class=_Parser)
     groups.required = True
-    cli_lattice.register(groups)
-    cli_layout.register(groups)
-    cli_info.register(groups)
-    cli_sim.register(groups)
-    cli_stream.register(groups)
-    cli_flash.register(groups)
+    chosen = None if argv is None else _chosen(argv)
+    for name, module, function, help_line in COMMANDS:
+        command = groups.add_parser(name, help=help_line)
+        if argv is None or name == chosen:
+            getattr(import_module(f".{module}", __name__), function)(command)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     try:
-        args, extras = build_parser().parse_known_args(argv)
+        argv = sys.argv[1:] if argv is None else list(argv)
+        args, extras = build_parser(argv).parse_known_args(argv)
         if extras:
             raise _unrecognized(args, extras)
         return int(args.handler(args) or 0)
