@@ -12,17 +12,16 @@ BUILD := build
 
 # Debian packages: host C compiler, ARM cross toolchain and QEMU for the STM32F4 firmware,
 # cmake for the C tests, clang and its sanitizer runtimes for fuzzing, valgrind for instruction
-# counts (bench/firmware.py), python3-venv for the virtualenv.
+# counts (bench/firmware.py), python3-venv for the virtualenv, python3-dev for the resampling
+# kernel's extension module.
 DEB_PACKAGES := gcc make cmake clang libclang-rt-14-dev gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm \
-                valgrind python3 python3-venv
+                valgrind python3 python3-venv python3-dev
 
-.PHONY: help setup deb venv test pytest demo bench clean
+.PHONY: help setup deb venv test pytest release-check demo bench clean
 
 # C codec tests (ctest) and the fuzz run: targets `ctest` and `fuzz`
 include firmware/tests.mk
 include firmware/firmware.mk
-include simulator/sim.mk
-include host/latpanel/resample/kernel.mk
 
 help:
 	@echo "make demo   run the main job against the simulated panel (no hardware needed)"
@@ -55,7 +54,12 @@ $(VENV)/.installed: pyproject.toml requirements.lock
 test: setup
 	$(MAKE) --no-print-directory ctest
 	$(MAKE) --no-print-directory fuzz
+	$(MAKE) --no-print-directory release-check
 	$(PY) -m pytest -q
+
+# The wheel, installed with pipx outside the checkout, run from an empty folder (tests/release_check.py).
+release-check: setup
+	$(PY) tests/release_check.py
 
 demo: setup
 	@mkdir -p $(BUILD)/demo

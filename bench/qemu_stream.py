@@ -11,7 +11,7 @@ Figure: frames ACKed per second. Reference, same run: LP_STM32_BAUD (firmware/po
 CRCs, delimiters and the few GET_STATS bytes, averaged): what the link could carry at its baud.
 Also printed: the panel's STATS over the timed run (crc_errors, framing_errors, naks_sent) and the
 NAKs the host received. QEMU runs the guest as fast as it can emulate it, so the figure measures
-the emulated firmware, not a board; the scan interrupt's busy-waiting (issue 13) is what limits it.
+the emulated firmware, not a board; the scan interrupt's busy-waiting is what limits it.
 QEMU is stopped at the end of each layout's run.
 """
 from __future__ import annotations

@@ -168,6 +168,6 @@ if(LP_FUZZ)
   add_custom_target(fuzz_boot_seeds DEPENDS ${LP_FUZZ_BOOT_SEEDS}/.stamp)
 endif()
 
-# The portable core beyond the protocol codec (issue 4): each area brings its own targets and tests.
+# The portable core beyond the protocol codec: each area brings its own targets and tests.
 include(tests/display.cmake OPTIONAL)
 include(tests/device.cmake OPTIONAL)

@@ -27,7 +27,7 @@ def run(capsys, *argv, status=2):
     return err
 
 
-# ---- limits before work (item 1) and one-line refusals instead of tracebacks (item 2)
+# ---- limits before work, and one-line refusals instead of tracebacks
 
 def test_layout_new_checks_the_schema_limits_before_searching(capsys, monkeypatch, tmp_path):
     import latpanel.layout.new as new
@@ -76,7 +76,7 @@ def test_a_tiny_module_draws_or_refuses_in_one_line(capsys, tmp_path):
     assert main(["layout", "show", str(layout), "--scale", "20000", "-o", str(tmp_path / "tiny.png")]) == 0
 
 
-# ---- outputs: names, formats and folders, one rule (item 3)
+# ---- outputs: names, formats and folders, one rule
 
 def _option_help(argv_prefix: list[str], option: str) -> str:
     parser = build_parser()
@@ -168,7 +168,7 @@ def test_layout_new_never_overwrites_without_force(capsys, tmp_path):
     assert "--force" in err and out.read_text() == "mine"
 
 
-# ---- one exit-status rule (item 7)
+# ---- one exit-status rule
 
 @pytest.fixture
 def silent_pty():
@@ -221,7 +221,7 @@ def test_a_missing_input_file_is_exit_2(capsys, command, tmp_path):
     assert "missing" in err
 
 
-# ---- argparse's errors (item 8)
+# ---- argparse's errors
 
 @pytest.mark.parametrize("argv, names", [
     (["stream"], "latpanel stream --help"),

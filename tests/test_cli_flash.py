@@ -22,22 +22,20 @@ from latpanel.flash.image import read_image, write_image
 from latpanel.protocol import Packet, StreamDecoder
 from latpanel.protocol.constants import ErrorCode, MsgType
 
+from firmware_build import build_root, make_firmware
 from test_flash_update import LAYOUT, FakeBoard, make_image
 
 ROOT = Path(__file__).resolve().parents[1]
 LAYOUT_FILE = ROOT / "hw_layouts" / "quad1024.json"
-BUILT = ROOT / "build" / "firmware" / "host-quad1024" / "latpanel.lpfw"
+BUILT = build_root() / "firmware" / "host-quad1024" / "latpanel.lpfw"
 RECORD = 16 * 1024
 
 
 
 @pytest.fixture(scope="module")
 def built():
-    """The host port's quad1024 image, as `make firmware` writes it (built here when missing)."""
-    if not BUILT.exists():
-        run = subprocess.run(["make", "firmware", "BOARD=host", f"LAYOUT={LAYOUT_FILE.relative_to(ROOT)}"], cwd=ROOT,
-                             capture_output=True, text=True)
-        assert run.returncode == 0, run.stderr[-2000:]
+    """The host port's quad1024 image, as `make firmware` writes it."""
+    make_firmware("host", LAYOUT_FILE.relative_to(ROOT))
     return read_image(BUILT.read_bytes())
 
 

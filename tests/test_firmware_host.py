@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from firmware_build import build_root, make_firmware
 from test_firmware_qemu import info_json, latpanel, send_frame
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -15,10 +16,8 @@ ROOT = Path(__file__).resolve().parent.parent
 
 @pytest.fixture(scope="module")
 def host_panel():
-    r = subprocess.run(["make", "--no-print-directory", "firmware", "BOARD=host", "LAYOUT=hw_layouts/quad1024.json"],
-                       cwd=ROOT, capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stdout + r.stderr
-    exe = ROOT / "build" / "firmware" / "host-quad1024" / "latpanel"
+    out, _ = make_firmware("host", "hw_layouts/quad1024.json")
+    exe = out / "latpanel"
     proc = subprocess.Popen([str(exe), "--pty"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         pty = proc.stdout.readline().strip()
@@ -51,14 +50,14 @@ def test_host_firmware_reports_its_layout_and_shows_a_frame(host_panel):
 
 
 def test_firmware_build_refuses_a_missing_layout():
-    r = subprocess.run(["make", "--no-print-directory", "firmware", "BOARD=host", "LAYOUT=hw_layouts/nope.json"],
-                       cwd=ROOT, capture_output=True, text=True, timeout=120)
+    r = subprocess.run(["make", "--no-print-directory", "firmware", "BOARD=host", "LAYOUT=hw_layouts/nope.json",
+                        f"BUILD={build_root()}"], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert r.returncode != 0
     assert "nope.json" in r.stderr + r.stdout
 
 
 def start_host_firmware(*args):
-    exe = ROOT / "build" / "firmware" / "host-quad1024" / "latpanel"
+    exe = build_root() / "firmware" / "host-quad1024" / "latpanel"
     proc = subprocess.Popen([str(exe), "--pty", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     pty = proc.stdout.readline().strip()
     assert pty.startswith("/dev/"), f"no pty path from the host firmware: {pty!r} {proc.stderr.read()}"
@@ -74,7 +73,7 @@ def test_host_firmware_with_a_flash_file_runs_the_bootloader_and_an_update(host_
     from latpanel.protocol.constants import MsgType
     from test_sim_flash import Device, boot_application, update
 
-    lpfw = (ROOT / "build" / "firmware" / "host-quad1024" / "latpanel.lpfw").read_bytes()
+    lpfw = (build_root() / "firmware" / "host-quad1024" / "latpanel.lpfw").read_bytes()
     img = read_image(lpfw)
     flash = tmp_path / "board.bin"
     proc, pty = start_host_firmware("--flash", str(flash))
@@ -103,7 +102,7 @@ def test_host_firmware_with_a_flash_file_runs_the_bootloader_and_an_update(host_
 def test_host_firmware_refuses_a_flash_file_larger_than_its_flash(host_panel, tmp_path):
     big = tmp_path / "big.bin"
     big.write_bytes(b"\xff" * (1008 * 1024 + 1))
-    exe = ROOT / "build" / "firmware" / "host-quad1024" / "latpanel"
+    exe = build_root() / "firmware" / "host-quad1024" / "latpanel"
     r = subprocess.run([str(exe), "--flash", str(big)], capture_output=True, text=True, timeout=30)
     assert r.returncode == 1 and r.stdout == ""
     assert len(r.stderr.strip().splitlines()) == 1 and "big.bin" in r.stderr, r.stderr

@@ -59,15 +59,13 @@ def boot_version() -> int:
 
 def make_firmware(layout: str) -> tuple[Path, str]:
     """Builds BOARD=stm32f4 for hw_layouts/<layout>.json: (output directory, make's stdout)."""
-    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
-    r = subprocess.run(["make", "--no-print-directory", "firmware", "BOARD=stm32f4", f"LAYOUT=hw_layouts/{layout}.json"],
-                       cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, f"make firmware failed:\n{r.stdout}\n{r.stderr}"
-    out = ROOT / "build" / "firmware" / f"stm32f4-{layout}"
+    from firmware_build import make_firmware
+
+    out, stdout = make_firmware("stm32f4", f"hw_layouts/{layout}.json")
     for name in ("latpanel.elf", "latpanel.bin", "latpanel.lpfw", "bootloader.elf", "bootloader.bin",
                  "latpanel-full.bin"):
         assert (out / name).is_file(), f"make firmware wrote no {name}"
-    return out, r.stdout
+    return out, stdout
 
 
 def latpanel(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:

@@ -145,11 +145,10 @@ def test_a_device_left_in_dfu_error_or_mid_download_is_recovered_first(tmp_path,
 
 
 def test_the_real_bootloader_and_image(tmp_path, make_backend):
-    root = Path(__file__).parents[1]
-    r = subprocess.run(["make", "--no-print-directory", "firmware", "BOARD=stm32f4", "LAYOUT=hw_layouts/hex256.json"],
-                       cwd=root, capture_output=True, text=True)
-    assert r.returncode == 0, r.stdout + r.stderr
-    boot = (root / "build/firmware/stm32f4-hex256/bootloader.bin").read_bytes()
+    from firmware_build import make_firmware
+
+    out, _ = make_firmware("stm32f4", "hw_layouts/hex256.json")
+    boot = (out / "bootloader.bin").read_bytes()
     image_path, image, payload, _ = make_files(tmp_path, boot=boot)
     chip = ModelChip()
     install(image_path, make_backend(chip))

@@ -142,11 +142,9 @@ def test_core_version_is_parsed_from_lp_core_h():
 
 
 def build(board: str) -> tuple[Path, str]:
-    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
-    r = subprocess.run(["make", "--no-print-directory", "firmware", f"BOARD={board}", "LAYOUT=hw_layouts/hex256.json"],
-                       cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stdout + r.stderr
-    return ROOT / "build" / "firmware" / f"{board}-hex256", r.stdout
+    from firmware_build import make_firmware
+
+    return make_firmware(board, "hw_layouts/hex256.json")
 
 
 def layout_id() -> int:
@@ -163,7 +161,7 @@ def check_built(out: Path, stdout: str, board_id: int, payload: Path, load_addre
     assert (img.board_id, img.layout_id, img.firmware_version, img.load_address) == (board_id, layout_id(),
                                                                                      core_version(), load_address)
     assert img.payload == payload.read_bytes()
-    lines = [ln for ln in stdout.splitlines() if str(lpfw.relative_to(ROOT)) in ln and f"{len(data)} B" in ln]
+    lines = [ln for ln in stdout.splitlines() if str(lpfw) in ln and f"{len(data)} B" in ln]
     assert len(lines) == 1 and f"0x{img.payload_crc:08x}" in lines[0], stdout
 
 

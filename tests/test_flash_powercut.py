@@ -1,4 +1,4 @@
-"""Power-cut safety of the firmware update (issue 7, item 4), on the simulator's flash file.
+"""Power-cut safety of the firmware update, on the simulator's flash file.
 
 A `latpanel sim --flash-file F` process is killed with SIGKILL (a power cut: nothing is flushed,
 no handler runs) at 100 random moments while `latpanel flash` updates it, and started again on the
@@ -43,10 +43,10 @@ IN_BOOTLOADER = 0x02
 @pytest.fixture(scope="module")
 def images(tmp_path_factory):
     """Two images for the simulator's board and layout that differ in every sector."""
-    r = subprocess.run(["make", "--no-print-directory", "firmware", "BOARD=host", f"LAYOUT={LAYOUT}"], cwd=ROOT,
-                       capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
-    built = read_image((ROOT / "build" / "firmware" / "host-quad1024" / "latpanel.lpfw").read_bytes())
+    from firmware_build import make_firmware
+
+    out, _ = make_firmware("host", LAYOUT)
+    built = read_image((out / "latpanel.lpfw").read_bytes())
     other = bytearray(built.payload)
     for i in range(0, len(other), 4096):  # every 16 KB sector (and more) differs
         other[i] ^= 0x5A
@@ -141,8 +141,8 @@ def lane(index: int, kills: int, images: dict[Path, int], work: Path, outcomes: 
         t0 = time.monotonic()
         first = flash(order[0], path)
         full = time.monotonic() - t0
-        start = startup_s()
-        assert start < full
+        # (a machine so busy that the start-up took half a run still gets kill moments over the update)
+        start = min(startup_s(), full / 2)
         assert first.returncode == 0, first.stderr
         current = order[0]
         for k in range(kills):

@@ -1,5 +1,4 @@
 """The C resampling kernel (resample/kernel.c via native.py) against the numpy operator it replaces."""
-import os
 from pathlib import Path
 
 import numpy as np
@@ -58,19 +57,19 @@ def test_encode_tables_give_nearest_code():
 
 
 def test_build_failure_is_a_clear_error(monkeypatch, tmp_path):
-    monkeypatch.setattr(native, "LIBRARY", tmp_path / "missing" / "libresample.so")
-    monkeypatch.setenv("PATH", str(tmp_path))  # no make
-    with pytest.raises(RuntimeFailure, match="resampling kernel"):
+    monkeypatch.setenv("LATPANEL_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    with pytest.raises(RuntimeFailure, match="the resampling kernel needs a C compiler"):
         native.build_library()
 
 
-def test_stale_library_is_rebuilt(tmp_path):
+def test_a_checkout_builds_the_kernel_from_its_sources_into_the_cache(monkeypatch, tmp_path):
+    """Not the extension module an editable install may have compiled in place, which an edit of
+    kernel.c would leave stale: the cache's build, named by the sources' digest."""
+    monkeypatch.setenv("LATPANEL_CACHE_DIR", str(tmp_path / "cache"))
     lib = native.build_library()
-    old = lib.stat().st_mtime
-    src = native.SOURCES[0]
-    os.utime(lib, (old - 3600, src.stat().st_mtime - 3600))
+    assert lib.parent.parent == tmp_path / "cache" / "native" and lib.name == "libresample.so"
     assert native.build_library() == lib
-    assert lib.stat().st_mtime >= src.stat().st_mtime
 
 
 @pytest.mark.parametrize("size", [(16, 16), (12, 8), (1, 1)])

@@ -1,4 +1,4 @@
-"""The simulator engine (issue 5): the real firmware core on the host port with the virtual board,
+"""The simulator engine: the real firmware core on the host port with the virtual board,
 as build/sim/NAME/liblpsim.so driven through ctypes (latpanel.sim.engine.SimPanel)."""
 import json
 import os
@@ -269,22 +269,39 @@ def test_select_addressing_and_colour_order(tmp_path):
 
 def test_simulators_started_at_once_share_one_build(tmp_path):
     """Three processes that need the same, not yet built library at once (three `latpanel sim` in
-    three terminals): all get a working library, none sees the others' half-written files."""
-    import shutil
+    three terminals): all get a working library, built once, and none sees the others'
+    half-written files."""
     import subprocess
     import sys
 
-    from latpanel.sim.engine import library_path
-
-    layout = tmp_path / f"race{os.getpid()}.json"
-    shutil.copyfile(ROOT / "hw_layouts" / "hex256.json", layout)
-    out = library_path(layout).parent
+    cache = tmp_path / "cache"
+    env = {**os.environ, "LATPANEL_CACHE_DIR": str(cache)}
     code = ("import sys; from latpanel.sim.engine import SimPanel\n"
             "with SimPanel(sys.argv[1]) as p: assert p.board.cells == 256")
-    try:
-        procs = [subprocess.Popen([sys.executable, "-c", code, str(layout)], stderr=subprocess.PIPE, text=True)
-                 for _ in range(3)]
-        results = [(p.wait(timeout=600), p.stderr.read()) for p in procs]
-        assert all(status == 0 for status, _ in results), results
-    finally:
-        shutil.rmtree(out, ignore_errors=True)
+    procs = [subprocess.Popen([sys.executable, "-c", code, str(ROOT / "hw_layouts" / "hex256.json")],
+                              stderr=subprocess.PIPE, text=True, env=env) for _ in range(3)]
+    results = [(p.wait(timeout=600), p.stderr.read()) for p in procs]
+    assert all(status == 0 for status, _ in results), results
+    built = [p.name for p in (cache / "native").iterdir() if not p.name.startswith(".")]
+    assert len(built) == 1 and built[0].startswith("lpsim-") and ".tmp" not in built[0], built
+
+
+def test_a_changed_layout_gets_a_library_of_its_own_and_the_old_one_stays_valid(tmp_path, monkeypatch):
+    """The library is named by what it is built from: a layout edited (here: another budget, which
+    the generated header carries) builds anew, and going back finds the first library again."""
+    import json
+
+    from latpanel.sim.build import sim_library
+
+    monkeypatch.setenv("LATPANEL_CACHE_DIR", str(tmp_path / "cache"))
+    layout = tmp_path / "panel.json"
+    document = json.loads((ROOT / "hw_layouts" / "hex256.json").read_text())
+    layout.write_text(json.dumps(document))
+    first = sim_library(layout)
+    document["power"]["budget_ma"] -= 100
+    layout.write_text(json.dumps(document))
+    second = sim_library(layout)
+    assert second != first and second.is_file() and first.is_file()
+    document["power"]["budget_ma"] += 100
+    layout.write_text(json.dumps(document))
+    assert sim_library(layout) == first

@@ -1,4 +1,4 @@
-"""The simulator with a flash file (issue 7): the host port's boot ROM and the real bootloader logic
+"""The simulator with a flash file: the host port's boot ROM and the real bootloader logic
 on the file, driven through sim:// with packets built per protocol/SPEC.md section 8 (raw struct
 payloads, so these tests check the byte layout of the spec, not the Python codec's classes)."""
 import select
@@ -22,7 +22,7 @@ from latpanel.protocol import Packet, StreamDecoder, decode_packet, encode_packe
 from latpanel.protocol.constants import ENTER_BOOTLOADER_KEY, ErrorCode, MsgType, PixelFormat
 from latpanel.protocol.frames import frame_packets
 from latpanel.protocol.messages import Hello
-from latpanel.sim.engine import FLASH_FILE_SIZE, SimPanel, _sources
+from latpanel.sim.engine import FLASH_FILE_SIZE, SimPanel
 
 ROOT = Path(__file__).resolve().parent.parent
 QUAD = ROOT / "hw_layouts" / "quad1024.json"
@@ -34,11 +34,11 @@ TOL = 10  # perceived_uint8 is the colour sent within LUT rounding
 
 @pytest.fixture(scope="module")
 def image():
-    """The built quad1024 host image (build/firmware/host-quad1024/latpanel.lpfw), checked."""
-    r = subprocess.run(["make", "--no-print-directory", "firmware", "BOARD=host", f"LAYOUT={QUAD.relative_to(ROOT)}"],
-                       cwd=ROOT, capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stdout + r.stderr
-    return (ROOT / "build" / "firmware" / "host-quad1024" / "latpanel.lpfw").read_bytes()
+    """The built quad1024 host image (latpanel.lpfw), checked."""
+    from firmware_build import make_firmware
+
+    out, _ = make_firmware("host", QUAD)
+    return (out / "latpanel.lpfw").read_bytes()
 
 
 class Device:
@@ -317,7 +317,12 @@ def test_without_a_flash_file_there_is_no_bootloader():
 
 
 def test_the_library_rebuilds_when_the_bootloader_changes():
-    assert ROOT / "firmware" / "src" / "boot" / "lp_boot.h" in _sources(QUAD)
+    """The library's digest covers every header of its include folders (latpanel.cbuild): the
+    bootloader's are among them, and so are its sources."""
+    from latpanel.sim.build import TARGET, target_files
+
+    sources, include = target_files(TARGET)
+    assert ROOT / "firmware" / "src" / "boot" in include and ROOT / "firmware" / "src" / "boot" / "lp_boot.c" in sources
 
 
 def test_a_file_larger_than_the_flash_is_refused_everywhere(tmp_path):

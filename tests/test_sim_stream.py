@@ -184,15 +184,40 @@ def test_at_115200_baud_a_frame_takes_its_wire_time():
     assert not any(isinstance(m, Nak) for m in host.replies)
 
 
-def test_the_runner_thread_keeps_virtual_time_with_wall_time():
-    import time
+def test_the_runner_thread_keeps_virtual_time_with_its_clock(monkeypatch):
+    """The worker thread follows the wall clock it reads, here one the test moves (no wall time is
+    measured): virtual time stands while the clock stands, catches up to within a slice when it
+    moves, and never runs ahead of it."""
+    import time as real_time
 
+    import latpanel.sim.runner as runner_module
+
+    wall = {"ns": 10 ** 12}
+
+    class Clock:
+        def __getattr__(self, name):
+            return getattr(real_time, name)
+
+        @staticmethod
+        def perf_counter_ns():
+            return wall["ns"]
+
+    monkeypatch.setattr(runner_module, "time", Clock())
     runner = make_runner(speed=1.0).start()
     try:
-        t0, v0 = time.perf_counter(), runner.now_ns
-        time.sleep(0.3)
-        dv = (runner.now_ns - v0) / NS
-        dt = time.perf_counter() - t0
+        real_time.sleep(0.05)
+        v0 = runner.now_ns
+        real_time.sleep(0.05)
+        assert runner.now_ns == v0  # the clock stood still
+        for moved_ns in (300_000_000, 50_000_000, 120_000_000):
+            wall["ns"] += moved_ns
+            target = v0 + moved_ns
+            deadline = real_time.monotonic() + 60  # a bound on a busy machine, not a measurement
+            while runner.now_ns < target - runner.slice_ns and real_time.monotonic() < deadline:
+                real_time.sleep(0.002)
+            real_time.sleep(0.02)
+            assert target - runner.slice_ns <= runner.now_ns <= target, (runner.now_ns - target)
+            v0 = target
+        assert runner.lag_events == 0
     finally:
         runner.close()
-    assert dt * 0.7 < dv <= dt * 1.05 + 0.01

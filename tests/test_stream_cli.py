@@ -87,7 +87,7 @@ def test_stream_a_pattern_into_the_simulator(tmp_path, capsys, tap):
         assert min(np.abs(cells.astype(int) - ref).max() for ref in [*sent, black]) <= TOL
 
 
-def test_a_video_plays_at_its_own_frame_rate(tmp_path, capsys):
+def test_a_video_plays_at_its_own_frame_rate(tmp_path, capsys, monkeypatch):
     path = tmp_path / "v.avi"
     vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 20.0, (32, 24))
     for k in range(10):
@@ -98,7 +98,38 @@ def test_a_video_plays_at_its_own_frame_rate(tmp_path, capsys):
     assert rc == 0, out.err
     s = json.loads(out.out)
     assert s["frames_submitted"] == 10 and s["exit_frames"] == 0
-    assert 0.4 <= s["elapsed_s"] < 1.5  # 10 frames at 20 fps
+
+    # the pacing, on a clock of its own (no wall time): frame k is due at k / 20 s
+    import argparse
+
+    import latpanel.cli.stream as cli_stream
+    from latpanel.stream.sources import open_source
+
+    clock = {"now": 100.0}
+
+    class Clock:
+        @staticmethod
+        def monotonic():
+            return clock["now"]
+
+    class Session:
+        submitted: list = []
+
+        def submit(self, frame):
+            self.submitted.append(clock["now"])
+
+        def pump(self, until):
+            clock["now"] = max(clock["now"], until)
+
+    source = open_source(str(path), cells=256)
+    assert source.fps == 20.0
+    session = Session()
+    monkeypatch.setattr(cli_stream, "time", Clock)
+    ended = cli_stream._play(session, source, lambda raw, kind: raw, source.read(),
+                             argparse.Namespace(fps=None, frames=None, duration=None, loop=False),
+                             lambda *a: None, 100.0)
+    assert ended == "source end"
+    assert session.submitted == pytest.approx([100.0 + k / 20 for k in range(10)])
 
 
 def test_image_sequence_with_loop_and_duration(tmp_path, capsys):

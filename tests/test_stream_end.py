@@ -1,4 +1,4 @@
-"""How a `latpanel stream` run ends (issue 11, items 4, 5, 6, 7, 9a): a still picture is sent once
+"""How a `latpanel stream` run ends: a still picture is sent once
 and kept lit; --duration and Ctrl-C end a run also while it reconnects, and the summary comes on
 every end, before the error line; link utilisation is against the link's real rate, or none; the
 exit statuses (2 bad input, 1 runtime failure, 130 Ctrl-C); a --brightness does not outlive its

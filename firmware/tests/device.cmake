@@ -1,4 +1,4 @@
-# The protocol side of the core (issue 4 item 2): lp_core.c, lp_device.c and its companions, the
+# The protocol side of the core: lp_core.c, lp_device.c and its companions, the
 # host port's link/clock/flash, the host firmware executable, and their tests. Included by
 # firmware/CMakeLists.txt, so LP_STRICT, LP_SAN_FLAGS, LP_GEN_DIR and the protocol libraries exist.
 

@@ -1,4 +1,4 @@
-# The display core (issue 4: colour pipeline, bit planes, scan engine) and its tests, per layout.
+# The display core (colour pipeline, bit planes, scan engine) and its tests, per layout.
 # Included by firmware/CMakeLists.txt. Layout headers (lp_layout.h) and the independent reference
 # (lp_display_ref.h, display_reference.py from the layout JSON) are generated at build time into
 # ${LP_GEN_DIR}/display/<layout>/; the select-addressed test layout is made with latpanel layout new.

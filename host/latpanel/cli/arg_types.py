@@ -43,3 +43,10 @@ def byte(text: str) -> int:
     if not 0 <= v <= 255:
         raise argparse.ArgumentTypeError(f"expected 0..255, not {text!r}")
     return v
+
+
+def layout_file(text: str) -> str:
+    """A layout argument: a file, or the name of a shipped layout (latpanel layout list)."""
+    from ..layout.shipped import resolve
+
+    return resolve(text)

@@ -7,6 +7,7 @@ import re
 import sys
 
 from ..errors import UserError
+from .arg_types import layout_file
 from ..outputs import PICTURE, formats_text
 
 EXPORT_FORMATS = {"c": ".h", "csv": ".csv", "kicad-pos": ".pos", "jlcpcb-cpl": ".csv", "svg": ".svg"}  # -o's extension
@@ -18,10 +19,18 @@ def configure(layout) -> None:
     commands = layout.add_subparsers(dest="command", metavar="COMMAND", parser_class=type(layout))
     commands.required = True
 
+    shipped = commands.add_parser("list", help="the layouts latpanel ships, usable by name",
+                                  description="The layouts installed with latpanel: name, cells, modules, size and "
+                                              "file. Every command that takes a layout file also takes one of these "
+                                              "names (a file of that name in the current folder comes first).")
+    shipped.add_argument("--json", action="store_true", help="print a JSON list")
+    shipped.set_defaults(handler=_list)
+
     check = commands.add_parser("check", help="validate a layout and summarize it",
                                 description="Validate a layout file (schema, then semantic checks) and print a summary. "
                                             "Every problem is reported, one line each; exit 2 if there are any.")
-    check.add_argument("file", metavar="FILE")
+    check.add_argument("file", metavar="FILE", type=layout_file,
+                       help="a layout file, or the name of a shipped layout (latpanel layout list)")
     check.add_argument("--json", action="store_true", help="print the summary or the errors as JSON on stdout")
     check.add_argument("--board", choices=("stm32f4", "host"),
                        help="also state the flash and RAM the firmware for this layout needs on the board; exit 2 "
@@ -59,7 +68,8 @@ def configure(layout) -> None:
                                            "them to be read), module borders, each module's place in the chain "
                                            "order and arrows along it; below the panel a legend with the "
                                            "scan-line colour key.")
-    show.add_argument("file", metavar="FILE")
+    show.add_argument("file", metavar="FILE", type=layout_file,
+                      help="a layout file, or the name of a shipped layout")
     show.add_argument("-o", "--output", required=True, metavar="OUT.png", help=f"the picture: {formats_text(PICTURE)}")
     show.add_argument("--scale", type=float, default=4.0, metavar="PX_PER_MM", help="pixels per mm (default 4)")
     show.add_argument("--no-indices", action="store_true", help="leave out the cell indices")
@@ -77,7 +87,8 @@ def configure(layout) -> None:
                     "csv: every LED of the whole panel (LED1.., panel mm, origin bottom-left), for checking. "
                     "svg: a laser-cut diffuser grid in mm: --style walls (default) is one piece, a hole per cell "
                     "with walls and an outer frame; --style outlines cuts every cell free.")
-    export.add_argument("file", metavar="FILE")
+    export.add_argument("file", metavar="FILE", type=layout_file,
+                        help="a layout file, or the name of a shipped layout")
     export.add_argument("--format", required=True, choices=EXPORT_FORMATS)
     export.add_argument("-o", "--output", required=True, metavar="OUT",
                         help="the file to write, named by its format: "
@@ -121,6 +132,25 @@ def _report_invalid(exc) -> int:
     for line in exc.lines:
         print(f"latpanel: error: {line}", file=sys.stderr)
     return exc.exit_status
+
+
+def _list(args) -> int:
+    from ..layout.load import load_layout
+    from ..layout.shipped import shipped
+
+    rows = []
+    for name, path in shipped().items():
+        layout = load_layout(str(path))
+        rows.append({"name": name, "cells": layout.cells_total, "modules": f"{layout.grid[0]}x{layout.grid[1]}",
+                     "size_mm": [round(v, 3) for v in layout.panel_mm], "file": str(path)})
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    print(f"{'NAME':<12} {'CELLS':>6}  {'MODULES':<8} {'SIZE (mm)':<16} FILE")
+    for r in rows:
+        print(f"{r['name']:<12} {r['cells']:>6}  {r['modules']:<8} {r['size_mm'][0]:g} x {r['size_mm'][1]:g}".ljust(46)
+              + f" {r['file']}")
+    return 0
 
 
 def _check(args) -> int:

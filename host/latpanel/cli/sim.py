@@ -1,7 +1,7 @@
 """`latpanel sim`: the software panel (firmware core + virtual board) on a pseudo-terminal."""
 from __future__ import annotations
 
-from .arg_types import number, probability
+from .arg_types import layout_file, number, probability
 from ..errors import RuntimeFailure, UserError
 from ..outputs import PICTURE, formats_text
 
@@ -14,8 +14,9 @@ def configure(sim) -> None:
                        "--duration), then writes the requested outputs. With --flash-file the board has a bootloader "
                        "whose logic (erase, write, verify, which image boots) runs on that file. In-process, "
                        "pyserial's URL sim://LAYOUT.json?baud=B&ber=P&drop=P&latency=S&seed=N&flash=PATH does the same.")
-    sim.add_argument("--layout", required=True, metavar="FILE", help="the panel's layout file (hw_layouts/*.json)")
-    sim.add_argument("--board-layout", metavar="FILE",
+    sim.add_argument("--layout", required=True, metavar="FILE", type=layout_file,
+                     help="the panel's layout file, or the name of a shipped layout (latpanel layout list)")
+    sim.add_argument("--board-layout", metavar="FILE", type=layout_file,
                      help="the board's layout when it differs from the firmware's (default: the same file)")
     sim.add_argument("--flash-file", metavar="PATH",
                      help="keep the board's flash in PATH (created erased when missing: a board with a bootloader "

@@ -5,7 +5,7 @@ import json
 import sys
 import time
 
-from .arg_types import byte, positive
+from .arg_types import byte, layout_file, positive
 from ..errors import RuntimeFailure, UserError
 from ..outputs import PICTURE, formats_text
 
@@ -35,7 +35,8 @@ def configure(st) -> None:
                     help="serial port or pyserial URL (sim://LAYOUT.json?baud=B, /dev/ttyACM0), hid:VID:PID[:SERIAL] "
                          "or hid:path=PATH (USB HID), usb:VID:PID[:SERIAL] (USB bulk), or auto (the one panel with "
                          "the layout's id)")
-    st.add_argument("--layout", required=True, metavar="FILE", help="the panel's layout file")
+    st.add_argument("--layout", required=True, metavar="FILE", type=layout_file,
+                    help="the panel's layout file, or the name of a shipped layout (latpanel layout list)")
     st.add_argument("--fps", type=positive(float), metavar="F",
                     help=f"frames per second (default: the video's or camera's own rate, else {DEFAULT_FPS:g}); "
                          "a still picture is sent once whatever the rate")

@@ -32,11 +32,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import RuntimeFailure, UserError
+from ..resources import data_path
 from .export_c import c_type
 from .model import Layout
 
-ROOT = Path(__file__).resolve().parents[3]
-STM32F4_MEMORY_LD = ROOT / "firmware" / "ports" / "stm32f4" / "stm32f4_memory.ld"
+STM32F4_MEMORY_LD = data_path("firmware", "ports", "stm32f4", "stm32f4_memory.ld")
 
 BOARDS = ("stm32f4", "host")
 RAM_GOAL = 64 * 1024  # README, "Size goals"; the flash goal is the linker's APP region itself

@@ -10,9 +10,10 @@ import os
 from functools import lru_cache
 from pathlib import Path
 
+from ..resources import data_path
 from .jsonpath import format_path
 
-SCHEMA_PATH = Path(__file__).resolve().parents[3] / "hw_layouts" / "schema" / "layout.schema.json"
+SCHEMA_PATH = data_path("hw_layouts", "schema", "layout.schema.json")
 
 _TYPE_NAMES = {
     "object": "an object", "array": "an array", "string": "a string", "integer": "an integer",

@@ -1,8 +1,9 @@
-"""The C resampling library (kernel.c, coverage.c) through ctypes: build on demand, load once.
+"""The C resampling library (kernel.c, coverage.c) through ctypes: found or built, loaded once.
 
-build/native/libresample.so is (re)built with `make resample-lib` when it is missing or older than
-kernel.c / coverage.c / kernel.mk, as the simulator's engine is. There is no numpy fallback: when the
-library cannot be built or loaded, RuntimeFailure says why (Resampler.apply_reference and
+An installed package carries it compiled, as the extension module latpanel.resample._kernel
+(setup.py); a checkout builds it from its sources into the user cache on first use (latpanel.cbuild,
+with -Werror), so an edited kernel is never stale. There is no numpy fallback: when the library
+cannot be built or loaded, RuntimeFailure says why (Resampler.apply_reference and
 coverage.coverage stay available as the references).
 
 coverage.c builds the operator (operator.build). Kernel(operator, linear) turns an
@@ -13,19 +14,18 @@ back. Each call then allocates only the (cells, 3) result.
 from __future__ import annotations
 
 import ctypes
-import subprocess
 import threading
 from pathlib import Path
 
 import numpy as np
 
+from ..cbuild import shared_library
 from ..errors import RuntimeFailure
+from ..resources import installed
 from . import srgb
 
-ROOT = Path(__file__).resolve().parents[3]
 HERE = Path(__file__).resolve().parent
-LIBRARY = ROOT / "build" / "native" / "libresample.so"
-SOURCES = (HERE / "kernel.c", HERE / "coverage.c", HERE / "kernel.mk")
+SOURCES = (HERE / "kernel.c", HERE / "coverage.c")
 ABI_VERSION = 2
 MAX_POLYGON_VERTICES = 56  # coverage.c: MAX_VERTS - 8
 ENC_BINS = 4096
@@ -35,21 +35,16 @@ _lib = None
 
 
 def build_library() -> Path:
-    """build/native/libresample.so, (re)built with make when missing or stale."""
-    if LIBRARY.is_file():
-        built = LIBRARY.stat().st_mtime
-        if all(p.stat().st_mtime <= built for p in SOURCES if p.exists()):
-            return LIBRARY
-    try:
-        r = subprocess.run(["make", "--no-print-directory", "resample-lib"], cwd=ROOT,
-                           capture_output=True, text=True)
-    except OSError as e:
-        raise RuntimeFailure(f"building the resampling kernel {LIBRARY} failed: cannot run make: {e}") from e
-    if r.returncode != 0 or not LIBRARY.is_file():
-        lines = (r.stderr.strip() + "\n" + r.stdout.strip()).strip().splitlines() or ["no output"]
-        raise RuntimeFailure(f"building the resampling kernel {LIBRARY} with `make resample-lib` failed: "
-                             f"{lines[-1]}")
-    return LIBRARY
+    """The library's file: the installed extension module, or the checkout's build in the cache."""
+    if installed():
+        import importlib.util
+
+        spec = importlib.util.find_spec("latpanel.resample._kernel")
+        if spec is None or not spec.origin:
+            raise RuntimeFailure("the resampling kernel latpanel.resample._kernel is missing from the "
+                                 "installation: reinstall latpanel")
+        return Path(spec.origin)
+    return shared_library("resample", list(SOURCES), [HERE], {}, what="the resampling kernel", strict=True)
 
 
 def library() -> ctypes.CDLL:
@@ -63,7 +58,7 @@ def library() -> ctypes.CDLL:
                 raise RuntimeFailure(f"loading the resampling kernel {path} failed: {e}") from e
             if lib.lr_abi_version() != ABI_VERSION:
                 raise RuntimeFailure(f"the resampling kernel {path} is not version {ABI_VERSION}: "
-                                     "rebuild it with `make resample-lib`")
+                                     "reinstall latpanel")
             p, i64 = ctypes.c_void_p, ctypes.c_int64
             lib.lr_apply_linear.restype = None
             lib.lr_apply_linear.argtypes = [p, p, p, p, p, i64, p, p, p, i64, p, i64, p, p, p, p]

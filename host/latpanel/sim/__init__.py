@@ -1,7 +1,7 @@
-"""The software panel (issue 5): the real firmware core on the host port with a virtual board.
+"""The software panel: the real firmware core on the host port with a virtual board.
 
     engine  SimPanel: the firmware and the virtual board as a ctypes-loaded shared library
-            (build/sim/NAME/liblpsim.so, built by `make sim-lib LAYOUT=...` when needed)
+    build   that library for a layout, compiled into the user cache on first use
     board   the virtual board's description, computed from a layout file
 
 Submodules are imported explicitly (`from latpanel.sim.engine import SimPanel`), so importing the

@@ -1,6 +1,6 @@
 """The simulator engine from Python: the real firmware core with a virtual board, via ctypes.
 
-    p = SimPanel("hw_layouts/quad1024.json")   # builds build/sim/quad1024/liblpsim.so when needed
+    p = SimPanel("hw_layouts/quad1024.json")   # builds the library for the layout on first use
     p.write(wire_bytes); p.advance(2_000_000); replies = p.read()
     p.perceived()         # (cells, 3) float64 in [0, 1]: lit time / full scale, last complete refresh
     p.perceived_uint8()   # the same through the inverse of the default CIE 1931 lightness table
@@ -19,17 +19,14 @@ board with a bootloader and no application: it comes up in the bootloader). `in_
 which program runs; in the bootloader nothing is scanned (the panel is dark).
 
 The firmware keeps static state, so each live SimPanel needs its own copy of the library: the
-first one of a layout loads build/sim/NAME/liblpsim.so, further ones (while the first is open)
-load a private temporary copy. One thread at a time per SimPanel.
+first one of a layout loads the library from the cache (latpanel.sim.build), further ones (while
+the first is open) load a private temporary copy. One thread at a time per SimPanel.
 """
 from __future__ import annotations
 
 import ctypes
-import fcntl
-import hashlib
 import os
 import shutil
-import subprocess
 import tempfile
 import threading
 from collections.abc import Callable
@@ -37,10 +34,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import RuntimeFailure, UserError
+from ..errors import UserError
 from .board import BoardDescription, board_from_layout
+from .build import sim_library
 
-ROOT = Path(__file__).resolve().parents[3]
 NS_PER_BIT = 48  # the host firmware's shift clock: 21 MHz SPI (ports/host/main.c)
 # Host -> device bytes are fed in while at most this much virtual time passes between top-ups.
 FEED_STEP_NS = 100_000
@@ -101,49 +98,6 @@ class _Stats(ctypes.Structure):
     ]
 
 
-def _sources(layout_path: Path) -> list[Path]:
-    """Everything the library is built from (the header generator included)."""
-    out = [layout_path, ROOT / "simulator" / "sim.mk"]
-    for folder, patterns in ((ROOT / "firmware" / "src", ("*.c", "*.h")), (ROOT / "firmware" / "ports" / "host", ("*.c", "*.h")),
-                             (ROOT / "simulator", ("*.c", "*.h")), (ROOT / "host" / "latpanel" / "layout", ("*.py",))):
-        for pattern in patterns:
-            out.extend(folder.rglob(pattern))
-    return out
-
-
-def library_path(layout_path: str | os.PathLike) -> Path:
-    return ROOT / "build" / "sim" / Path(layout_path).stem / "liblpsim.so"
-
-
-def build_library(layout_path: str | os.PathLike) -> Path:
-    """build/sim/NAME/liblpsim.so for a layout, (re)built with make when missing or stale."""
-    layout = Path(layout_path).resolve()
-    if not layout.is_file():
-        raise FileNotFoundError(f"layout file {layout_path} not found")
-    lib = library_path(layout)
-    lib.parent.mkdir(parents=True, exist_ok=True)
-    # Several simulators started at once (one per terminal, or a test's lanes) would run make on
-    # the same objects side by side: one builds, the others wait and then find it fresh.
-    with open(lib.with_name(".build-lock"), "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        # Libraries are per layout name: the stamp says which layout content this one was built
-        # from, so a layout of the same name elsewhere (or edited back to an older time) rebuilds it.
-        stamp = lib.with_name(lib.name + ".layout-sha256")
-        digest = hashlib.sha256(layout.read_bytes()).hexdigest()
-        if lib.is_file() and stamp.is_file() and stamp.read_text().strip() == digest:
-            built = lib.stat().st_mtime
-            if all(p.stat().st_mtime <= built for p in _sources(layout) if p.exists()):
-                return lib
-        r = subprocess.run(["make", "--no-print-directory", "sim-lib", f"LAYOUT={layout}"], cwd=ROOT,
-                           capture_output=True, text=True)
-        if r.returncode != 0 or not lib.is_file():
-            lines = (r.stderr.strip() + "\n" + r.stdout.strip()).strip().splitlines() or ["no output"]
-            ours = [line for line in lines if line.startswith("make sim-lib:")]
-            raise RuntimeFailure(f"building the simulator library for {layout_path} failed: {(ours or lines)[-1]}")
-        stamp.write_text(digest + "\n")
-    return lib
-
-
 _loaded_lock = threading.Lock()
 _loaded: set[str] = set()  # library files held by a live SimPanel
 
@@ -160,7 +114,7 @@ class SimPanel:
         if self.flash_file is not None:
             check_flash_file(self.flash_file)
         self.board: BoardDescription = board_from_layout(self.board_layout_path)
-        lib_file = build_library(layout_path)
+        lib_file = sim_library(layout_path)
         self._tmpdir = None
         with _loaded_lock:
             if str(lib_file) in _loaded:

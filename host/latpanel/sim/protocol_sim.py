@@ -42,6 +42,9 @@ def parse_url(url: str) -> tuple[str, dict]:
     path = urllib.parse.unquote(parts.netloc + parts.path)
     if not path:
         raise ValueError(f"{url}: no layout file (sim://PATH/TO/LAYOUT.json)")
+    from ..layout.shipped import resolve
+
+    path = resolve(path)  # sim://quad1024: the shipped layout
     settings: dict = {}
     for key, values in urllib.parse.parse_qs(parts.query, keep_blank_values=True, strict_parsing=False).items():
         if key not in PARAMS:
@@ -56,6 +59,8 @@ def parse_url(url: str) -> tuple[str, dict]:
                 v = value
                 if not v:
                     raise ValueError
+                if key == "board":
+                    v = resolve(v)
             else:
                 v = float(value)
                 if not v >= 0 or v == float("inf") or (key in ("ber", "drop") and v > 1):

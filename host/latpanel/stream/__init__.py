@@ -1,4 +1,4 @@
-"""Streaming pictures to a panel (issue 6): `latpanel stream` and `latpanel ports`.
+"""Streaming pictures to a panel: `latpanel stream` and `latpanel ports`.
 
     sources    where frames come from: image and video files, cameras, image sequences, raw RGB on
                stdin, test patterns (images in RGB, or cells for cell-space patterns)
