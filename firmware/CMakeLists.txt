@@ -15,13 +15,8 @@ set(LP_STRICT -Wall -Wextra -Werror -pedantic)
 set(LP_VECTORS_DIR ${CMAKE_CURRENT_SOURCE_DIR}/../protocol/vectors)
 set(LP_GEN_DIR ${CMAKE_CURRENT_BINARY_DIR}/generated)
 set(LP_CORE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/src/protocol)
-set(LP_CORE_SOURCES
-    ${LP_CORE_DIR}/lp_cobs.c
-    ${LP_CORE_DIR}/lp_crc32.c
-    ${LP_CORE_DIR}/lp_decoder.c
-    ${LP_CORE_DIR}/lp_hid.c
-    ${LP_CORE_DIR}/lp_messages.c
-    ${LP_CORE_DIR}/lp_packet.c)
+include(components.cmake)
+lp_components(LP_CORE_SOURCES LP_CORE_INCLUDE codec)
 
 if(NOT Python3_EXECUTABLE)
   find_package(Python3 REQUIRED COMPONENTS Interpreter)
@@ -143,8 +138,8 @@ if(LP_FUZZ)
                          -fno-sanitize-recover=all -fno-omit-frame-pointer)
   set(LP_FUZZ_BOOT_CODEC ${LP_CORE_SOURCES})
   list(REMOVE_ITEM LP_FUZZ_BOOT_CODEC ${LP_CORE_DIR}/lp_crc32.c)
-  add_executable(fuzz_boot tests/fuzz_boot.c src/boot/lp_boot.c src/boot/lp_boot_slot.c src/boot/lp_image.c
-                 ports/host/lp_port_host_link.c ports/host/lp_port_host_misc.c ${LP_FUZZ_BOOT_CODEC}
+  lp_components(LP_FUZZ_BOOT_SOURCES LP_FUZZ_BOOT_INCLUDE boot image host_link)
+  add_executable(fuzz_boot tests/fuzz_boot.c ${LP_FUZZ_BOOT_SOURCES} ${LP_FUZZ_BOOT_CODEC}
                  $<TARGET_OBJECTS:fuzz_boot_crc32>)
   target_include_directories(fuzz_boot PRIVATE ${LP_FUZZ_BOOT_DIRS})
   target_compile_options(fuzz_boot PRIVATE ${LP_STRICT} -O1 -g ${LP_FUZZ_FLAGS})
@@ -168,6 +163,28 @@ if(LP_FUZZ)
   add_custom_target(fuzz_boot_seeds DEPENDS ${LP_FUZZ_BOOT_SEEDS}/.stamp)
 endif()
 
-# The portable core beyond the protocol codec: each area brings its own targets and tests.
-include(tests/display.cmake OPTIONAL)
-include(tests/device.cmake OPTIONAL)
+# lp_layout.h for a layout, generated at build time (never committed) into generated/layout-NAME/
+# by the generator every build uses (`latpanel layout export --format c`, as make firmware and the
+# simulator library do): it is remade when the layout or the generator's code changes. Sets
+# <outvar> to the folder.
+file(GLOB LP_LAYOUT_GENERATOR CONFIGURE_DEPENDS ${LP_REPO_ROOT}/host/latpanel/layout/*.py
+     ${LP_REPO_ROOT}/host/latpanel/lattice/*.py ${LP_REPO_ROOT}/hw_layouts/schema/*.json)
+function(lp_layout_header name json outvar)
+  set(dir ${LP_GEN_DIR}/layout-${name})
+  if(NOT TARGET lp_layout_${name})
+    add_custom_command(
+      OUTPUT ${dir}/lp_layout.h
+      COMMAND ${CMAKE_COMMAND} -E make_directory ${dir}
+      COMMAND ${Python3_EXECUTABLE} -m latpanel layout export ${json} --format c -o ${dir}/lp_layout.h
+      DEPENDS ${json} ${LP_LAYOUT_GENERATOR}
+      COMMENT "Generating lp_layout.h from ${name}"
+      VERBATIM)
+    add_custom_target(lp_layout_${name} ALL DEPENDS ${dir}/lp_layout.h)
+  endif()
+  set(${outvar} ${dir} PARENT_SCOPE)
+endfunction()
+
+# The portable core beyond the protocol codec: the display side, and the device side with the
+# bootloader and the host firmware.
+include(tests/display.cmake)
+include(tests/device.cmake)

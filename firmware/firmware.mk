@@ -21,17 +21,16 @@ FW_BOARDS := host stm32f4
 FW_NAME := $(basename $(notdir $(LAYOUT)))
 FW_OUT := $(BUILD)/firmware/$(BOARD)-$(FW_NAME)
 FW_HEADER := $(FW_OUT)/lp_layout.h
-FW_CODEC_SRC := $(sort $(wildcard firmware/src/protocol/*.c))
-FW_BOOT_CORE_SRC := $(sort $(wildcard firmware/src/boot/*.c))
-FW_COMMON_SRC := $(FW_CODEC_SRC) $(sort $(wildcard firmware/src/core/*.c)) $(FW_BOOT_CORE_SRC)
-FW_PORT_SRC := $(sort $(wildcard firmware/ports/$(BOARD)/*.c))
-# The STM32F4 bootloader links only the port files it needs; the application all but its main.
-FW_BOOT_PORT_SRC := $(addprefix firmware/ports/stm32f4/,boot_main.c clock.c link.c timebase.c flash.c system.c runtime.c)
-FW_SRC := $(FW_COMMON_SRC) $(filter-out firmware/ports/stm32f4/boot_main.c,$(FW_PORT_SRC))
+# Sources and include folders of the board's targets, from firmware/components.json (each file is
+# listed there once); read with the system's python3, so a plain `make` parses before any virtualenv.
+fw_components = $(if $(filter $(BOARD),$(FW_BOARDS)),$(shell $(PYTHON) firmware/components.py $(1) $(2)))
+FW_SRC := $(call fw_components,$(BOARD),sources)
+FW_BOOT_SRC := $(if $(filter stm32f4,$(BOARD)),$(call fw_components,stm32f4_bootloader,sources))
+FW_PORT_SRC := $(filter firmware/ports/$(BOARD)/%,$(FW_SRC))
 FW_OBJ := $(patsubst %.c,$(FW_OUT)/obj/%.o,$(FW_SRC))
-FW_BOOT_OBJ := $(patsubst %.c,$(FW_OUT)/obj/%.o,$(FW_CODEC_SRC) $(FW_BOOT_CORE_SRC) $(FW_BOOT_PORT_SRC))
-FW_INC := -I$(FW_OUT) -Ifirmware/src -Ifirmware/src/protocol -Ifirmware/src/core -Ifirmware/src/boot \
-          -Ifirmware/ports/$(BOARD)
+FW_BOOT_OBJ := $(patsubst %.c,$(FW_OUT)/obj/%.o,$(FW_BOOT_SRC))
+FW_INC := -I$(FW_OUT) $(addprefix -I,$(call fw_components,$(BOARD),include) \
+          $(if $(filter stm32f4,$(BOARD)),$(call fw_components,stm32f4_bootloader,include)))
 FW_WARN := -std=c11 -Wall -Wextra -Werror
 
 ifeq ($(BOARD),stm32f4)

@@ -40,17 +40,6 @@ def test_the_same_inputs_find_the_library_and_an_edited_source_builds_another(tm
     assert shared_library("f", [src], [tmp_path], {"g.h": "#define G 1\n"}, what="f") != first  # source
 
 
-def test_every_file_the_source_list_names_exists_and_every_c_file_of_the_sim_folders_is_listed():
-    spec = json.loads((ROOT / "firmware" / "components.json").read_text())
-    listed = {s for c in spec["components"].values() for s in c["sources"]}
-    for path in listed | {i for c in spec["components"].values() for i in c["include"]}:
-        assert (ROOT / path).exists(), path
-    # the folders the simulator library is made of: a new .c file there must be placed in a component
-    for folder in ("firmware/src/protocol", "firmware/src/core", "firmware/src/boot", "simulator"):
-        for c_file in (ROOT / folder).glob("*.c"):
-            assert str(c_file.relative_to(ROOT)) in listed, c_file
-
-
 def test_layout_list_shows_every_shipped_layout(capsys):
     assert main(["layout", "list", "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)

@@ -7,30 +7,12 @@ set(LP_DEVICE_LAYOUT ${CMAKE_CURRENT_SOURCE_DIR}/../hw_layouts/quad1024.json CAC
 set(LP_SRC_CORE ${CMAKE_CURRENT_SOURCE_DIR}/src/core)
 set(LP_SRC_BOOT ${CMAKE_CURRENT_SOURCE_DIR}/src/boot)
 set(LP_PORT_HOST ${CMAKE_CURRENT_SOURCE_DIR}/ports/host)
-# The application reads the installed image's record (INFO firmware_version): lp_image.c is part
-# of it; the bootloader is lp_image.c with lp_boot*.c.
-set(LP_DEVICE_SOURCES ${LP_SRC_CORE}/lp_core.c ${LP_SRC_CORE}/lp_device.c ${LP_SRC_CORE}/lp_frames.c
-    ${LP_SRC_CORE}/lp_patterns.c ${LP_SRC_BOOT}/lp_image.c)
-set(LP_BOOT_SOURCES ${LP_SRC_BOOT}/lp_boot.c ${LP_SRC_BOOT}/lp_boot_slot.c)
-set(LP_HOST_PORT_SOURCES ${LP_PORT_HOST}/lp_port_host_link.c ${LP_PORT_HOST}/lp_port_host_misc.c)
-
-# The layout header, generated at build time from the layout file (never committed). One directory
-# per layout, so that tests can be built for several.
-function(lp_layout_header json outvar)
-  get_filename_component(name ${json} NAME_WE)
-  set(dir ${LP_GEN_DIR}/layout-${name})
-  if(NOT TARGET lp_layout_${name})
-    add_custom_command(
-      OUTPUT ${dir}/lp_layout.h
-      COMMAND ${CMAKE_COMMAND} -E make_directory ${dir}
-      COMMAND ${Python3_EXECUTABLE} -m latpanel layout export ${json} --format c -o ${dir}/lp_layout.h
-      DEPENDS ${json}
-      COMMENT "Generating lp_layout.h from ${name}"
-      VERBATIM)
-    add_custom_target(lp_layout_${name} ALL DEPENDS ${dir}/lp_layout.h)
-  endif()
-  set(${outvar} ${dir} PARENT_SCOPE)
-endfunction()
+# The application reads the installed image's record (INFO firmware_version): the image component
+# is part of it; the bootloader is the image component with the boot one.
+lp_components(LP_DEVICE_SOURCES LP_DEVICE_INCLUDE device image)
+lp_components(LP_BOOT_SOURCES LP_BOOT_INCLUDE boot)
+lp_components(LP_IMAGE_SOURCES LP_IMAGE_INCLUDE image)
+lp_components(LP_HOST_PORT_SOURCES LP_HOST_PORT_INCLUDE host_link)
 
 # The device tests with the display double, for the default layout and the two others (different
 # cell counts and module counts exercise the sizing).
@@ -42,8 +24,8 @@ set(LP_DEVICE_SUITES handshake frame rgb565 nak_frame_data nak_present nak_not_r
     nak_requests credits credits_random blank_timeout patterns walk stats settings tx_flush bounds
     host_port)
 foreach(json IN LISTS LP_DEVICE_TEST_LAYOUTS)
-  lp_layout_header(${json} layout_dir)
   get_filename_component(name ${json} NAME_WE)
+  lp_layout_header(${name} ${json} layout_dir)
   set(exe lp_test_device_${name})
   add_executable(${exe} tests/test_device.c tests/lp_display_double.c tests/lp_test.c
                  ${LP_DEVICE_SOURCES} ${LP_HOST_PORT_SOURCES})
@@ -58,8 +40,8 @@ endforeach()
 
 # The core as the STM32 build compiles it: arm-none-eabi-gcc, Cortex-M4, -Os, strict (skipped when
 # the cross compiler is missing). Objects only: this shows the device code needs no host header.
-lp_layout_header(${LP_DEVICE_LAYOUT} layout_dir)
 get_filename_component(LP_DEVICE_LAYOUT_NAME ${LP_DEVICE_LAYOUT} NAME_WE)
+lp_layout_header(${LP_DEVICE_LAYOUT_NAME} ${LP_DEVICE_LAYOUT} layout_dir)
 foreach(cc IN ITEMS gcc clang arm-none-eabi-gcc)
   if(cc STREQUAL "arm-none-eabi-gcc")
     set(exe ${LP_ARM_GCC})
@@ -84,7 +66,7 @@ foreach(cc IN ITEMS gcc clang arm-none-eabi-gcc)
     file(MAKE_DIRECTORY ${bdir})
     add_test(NAME boot.builds.${cc}
              COMMAND ${exe} ${extra} -std=c11 ${LP_STRICT} -I${CMAKE_CURRENT_SOURCE_DIR}/src -I${LP_SRC_BOOT}
-                     -I${LP_CORE_DIR} -c ${LP_SRC_BOOT}/lp_image.c ${LP_BOOT_SOURCES}
+                     -I${LP_CORE_DIR} -c ${LP_IMAGE_SOURCES} ${LP_BOOT_SOURCES}
              WORKING_DIRECTORY ${bdir})
   else()
     add_test(NAME device.builds.${cc} COMMAND ${CMAKE_COMMAND} -E echo "${cc} not installed")
@@ -116,33 +98,20 @@ add_test(NAME core.includes.core
          COMMAND ${CMAKE_COMMAND} -DDIR=${LP_SRC_CORE} -DEXTRA_ALLOWED=stdatomic.h
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/tests/check_core_includes.cmake)
 
-# The host firmware: serves the protocol on stdin/stdout (or a pty) with the real display, once the
-# display side exists (it is being written alongside: firmware/src/core/lp_display.c).
-set(LP_DISPLAY_C ${LP_SRC_CORE}/lp_display.c)
-if(EXISTS ${LP_DISPLAY_C})
-  file(GLOB LP_DISPLAY_SOURCES CONFIGURE_DEPENDS ${LP_SRC_CORE}/lp_display.c ${LP_SRC_CORE}/lp_color*.c
-       ${LP_SRC_CORE}/lp_bitplanes*.c ${LP_SRC_CORE}/lp_scan*.c)
-  set(LP_HOST_DRIVE ${LP_PORT_HOST}/lp_port_host_drive.c)
-  # The host port's boot ROM (choosing bootloader or application at each reset), once it exists.
-  set(LP_HOST_BOOT_ROM "")
-  if(EXISTS ${LP_PORT_HOST}/lp_host_boot.c)
-    set(LP_HOST_BOOT_ROM ${LP_PORT_HOST}/lp_host_boot.c)
-  endif()
-  add_library(lp_host_firmware_core STATIC ${LP_DEVICE_SOURCES} ${LP_DISPLAY_SOURCES} ${LP_HOST_PORT_SOURCES}
-              ${LP_HOST_DRIVE} ${LP_BOOT_SOURCES} ${LP_HOST_BOOT_ROM})
-  add_dependencies(lp_host_firmware_core lp_layout_${LP_DEVICE_LAYOUT_NAME})
-  target_include_directories(lp_host_firmware_core PUBLIC ${layout_dir} ${LP_SRC_CORE}
-                             ${CMAKE_CURRENT_SOURCE_DIR}/src ${LP_SRC_BOOT} ${LP_PORT_HOST})
-  target_link_libraries(lp_host_firmware_core PUBLIC lp_protocol_test)
-  add_executable(latpanel_fw_host ${LP_PORT_HOST}/main.c)
-  target_link_libraries(latpanel_fw_host PRIVATE lp_host_firmware_core)
-  add_executable(lp_test_device_e2e tests/test_device_e2e.c tests/lp_test.c)
-  target_include_directories(lp_test_device_e2e PRIVATE tests)
-  target_link_libraries(lp_test_device_e2e PRIVATE lp_host_firmware_core)
-  add_test(NAME device.e2e.real_display COMMAND lp_test_device_e2e)
-  # The executable itself: HELLO on stdin, INFO on stdout.
-  add_test(NAME device.e2e.host_firmware_stdio COMMAND lp_test_device_e2e --firmware $<TARGET_FILE:latpanel_fw_host>)
-else()
-  add_test(NAME device.e2e.real_display COMMAND ${CMAKE_COMMAND} -E echo "lp_display.c not there yet")
-  set_tests_properties(device.e2e.real_display PROPERTIES SKIP_REGULAR_EXPRESSION "not there yet")
-endif()
+# The host firmware: serves the protocol on stdin/stdout (or a pty) with the real display, its boot
+# ROM choosing bootloader or application at each reset (the `host` target of components.json).
+lp_components(LP_HOST_FIRMWARE_SOURCES LP_HOST_FIRMWARE_INCLUDE device image display host_link host_drive boot
+              host_boot_rom)
+lp_components(LP_HOST_MAIN LP_HOST_MAIN_INCLUDE host_main)
+add_library(lp_host_firmware_core STATIC ${LP_HOST_FIRMWARE_SOURCES})
+add_dependencies(lp_host_firmware_core lp_layout_${LP_DEVICE_LAYOUT_NAME})
+target_include_directories(lp_host_firmware_core PUBLIC ${layout_dir} ${LP_HOST_FIRMWARE_INCLUDE} ${LP_HOST_MAIN_INCLUDE})
+target_link_libraries(lp_host_firmware_core PUBLIC lp_protocol_test)
+add_executable(latpanel_fw_host ${LP_HOST_MAIN})
+target_link_libraries(latpanel_fw_host PRIVATE lp_host_firmware_core)
+add_executable(lp_test_device_e2e tests/test_device_e2e.c tests/lp_test.c)
+target_include_directories(lp_test_device_e2e PRIVATE tests)
+target_link_libraries(lp_test_device_e2e PRIVATE lp_host_firmware_core)
+add_test(NAME device.e2e.real_display COMMAND lp_test_device_e2e)
+# The executable itself: HELLO on stdin, INFO on stdout.
+add_test(NAME device.e2e.host_firmware_stdio COMMAND lp_test_device_e2e --firmware $<TARGET_FILE:latpanel_fw_host>)

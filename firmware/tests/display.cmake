@@ -1,14 +1,11 @@
 # The display core (colour pipeline, bit planes, scan engine) and its tests, per layout.
-# Included by firmware/CMakeLists.txt. Layout headers (lp_layout.h) and the independent reference
-# (lp_display_ref.h, display_reference.py from the layout JSON) are generated at build time into
-# ${LP_GEN_DIR}/display/<layout>/; the select-addressed test layout is made with latpanel layout new.
+# Included by firmware/CMakeLists.txt. Layout headers (lp_layout.h, lp_layout_header) and the
+# independent reference (lp_display_ref.h, display_reference.py from the layout JSON) are generated
+# at build time into ${LP_GEN_DIR}/layout-<layout>/; the select-addressed test layout is made with
+# latpanel layout new.
 set(LP_DISPLAY_CORE ${CMAKE_CURRENT_SOURCE_DIR}/src/core)
-set(LP_DISPLAY_SOURCES
-    ${LP_DISPLAY_CORE}/lp_display.c
-    ${LP_DISPLAY_CORE}/lp_color.c
-    ${LP_DISPLAY_CORE}/lp_scan.c
-    ${LP_DISPLAY_CORE}/lp_bitplanes.c)
-set(LP_HOST_DRIVE ${CMAKE_CURRENT_SOURCE_DIR}/ports/host/lp_port_host_drive.c)
+lp_components(LP_DISPLAY_SOURCES LP_DISPLAY_COMPONENT_INCLUDE display)
+lp_components(LP_HOST_DRIVE LP_HOST_DRIVE_INCLUDE host_drive)
 set(LP_DISPLAY_REF_SCRIPT ${CMAKE_CURRENT_SOURCE_DIR}/tests/display_reference.py)
 set(LP_HW_LAYOUTS ${CMAKE_CURRENT_SOURCE_DIR}/../hw_layouts)
 set(LP_DISPLAY_GEN ${LP_GEN_DIR}/display)
@@ -25,16 +22,10 @@ add_custom_command(
   COMMENT "Making the select-addressed test layout sel64"
   VERBATIM)
 
-# lp_layout.h (+ lp_display_ref.h) for one layout; sets LP_DISPLAY_INC_<name>.
+# lp_layout.h and lp_display_ref.h for one layout, in one folder (lp_display_gen_<name> makes both;
+# the header's rule belongs to lp_layout_<name> alone); sets LP_DISPLAY_INC_<name>.
 function(lp_display_layout name json)
-  set(dir ${LP_DISPLAY_GEN}/${name})
-  add_custom_command(
-    OUTPUT ${dir}/lp_layout.h
-    COMMAND ${CMAKE_COMMAND} -E make_directory ${dir}
-    COMMAND ${Python3_EXECUTABLE} -m latpanel layout export ${json} --format c -o ${dir}/lp_layout.h
-    DEPENDS ${json}
-    COMMENT "Exporting lp_layout.h for ${name}"
-    VERBATIM)
+  lp_layout_header(${name} ${json} dir)
   add_custom_command(
     OUTPUT ${dir}/lp_display_ref.h
     COMMAND ${CMAKE_COMMAND} -E make_directory ${dir}
@@ -42,7 +33,8 @@ function(lp_display_layout name json)
     DEPENDS ${json} ${LP_DISPLAY_REF_SCRIPT}
     COMMENT "Computing the display reference for ${name}"
     VERBATIM)
-  add_custom_target(lp_display_gen_${name} DEPENDS ${dir}/lp_layout.h ${dir}/lp_display_ref.h)
+  add_custom_target(lp_display_gen_${name} DEPENDS ${dir}/lp_display_ref.h)
+  add_dependencies(lp_display_gen_${name} lp_layout_${name})
   set(LP_DISPLAY_INC_${name} ${dir} PARENT_SCOPE)
 endfunction()
 

@@ -50,12 +50,13 @@ FRAME_BUF_TAIL_B = 12       # lp_frame_buf's fields after rgb[] (2 x u8 + u16 + 
 
 # Measured with arm-none-eabi-size -A (firmware 0.1.0, gcc-arm-none-eabi 12.2): the application's
 # size minus the layout's part computed below, for hex256, quad1024, rect512 and generated 2048-cell
-# chain and select layouts. RAM: .data + .bss, 8132 B for all five, plus the 4 B gap before .bss
+# chain and select layouts, linked in firmware/components.json's order. RAM: .data + .bss, 8124 B for all
+# five (alignment padding between objects depends on the link order), plus the 4 B gap before .bss
 # (8-byte aligned); the stack and the NOINIT region come from the linker script. Flash: .text +
-# .ARM.exidx + .data, 15601 ... 15777 B (the code changes a little with the layout: module loops,
+# .ARM.exidx + .data, 15597 ... 15773 B (the code changes a little with the layout: module loops,
 # select addressing, 16-bit tables), taken as 15810 B: the flash figure is an upper bound.
 FIXED_FLASH_B = 15810
-FIXED_RAM_B = 8132 + 4
+FIXED_RAM_B = 8124 + 4
 
 
 @dataclass(frozen=True)
