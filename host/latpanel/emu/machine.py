@@ -1,0 +1,413 @@
+"""The machine: a Cortex-M4 (Unicorn 2, Thumb-2) with the STM32F405/407 memory map, the core
+peripherals Unicorn leaves out (NVIC, SCB, SysTick: latpanel.emu.core_peripherals), exception entry
+and return done here as ARMv7-M specifies them, and emulated time.
+
+Memory (RM0090 2.3, 2.4): 1 MB flash at 0x08000000, aliased at 0 (BOOT0 = 0: main flash at 0),
+read-only to the CPU (a store into it is handed to the FLASH interface model, which programs it
+when PG is set); SRAM1+SRAM2 128 KB at 0x20000000, CCM 64 KB at 0x10000000; system memory at
+0x1FFF0000 with the unique ID and the flash size word; the peripheral buses at 0x40000000-0x5FFFFFFF
+and the private peripheral bus at 0xE0000000 are memory-mapped I/O to the models.
+
+Time: every translated block adds its instruction count (decoded from its Thumb-2 encodings) times
+the cycle time of SYSCLK; one cycle per instruction is the model (instruction timing comes with the
+Cortex-M4 figures). Models' events (a timer update, a received byte) are delivered when emulated
+time reaches them, between blocks; an interrupt a model raises is taken at the next block boundary.
+
+Exceptions (ARMv7-M Architecture Reference Manual B1.5): the pending exception of highest priority
+whose group priority beats the current execution priority (active exceptions, PRIMASK, BASEPRI) is
+entered by stacking r0-r3, r12, lr, the return address and xPSR on the current stack (8-byte
+aligned, xPSR bit 9 recording the padding), LR = EXC_RETURN, IPSR = the exception number, PC = the
+vector read through VTOR. Unicorn stops an EXC_RETURN branch with interrupt 8 at PC 0xFFFFFFF8;
+the machine then unstacks, and tail-chains into the next pending exception if there is one. The
+firmware uses no floating point (checked when it is loaded: CONTROL.FPCA never set), so frames
+are always the basic 8 words.
+"""
+from __future__ import annotations
+
+import ctypes
+import struct
+
+import numpy as np
+from unicorn import (UC_ARCH_ARM, UC_HOOK_BLOCK, UC_HOOK_CODE, UC_HOOK_INTR, UC_HOOK_MEM_WRITE_PROT, UC_MODE_MCLASS,
+                     UC_MODE_THUMB, UC_PROT_ALL, UC_PROT_EXEC, UC_PROT_READ, Uc, UcError)
+from unicorn.arm_const import (UC_ARM_REG_BASEPRI, UC_ARM_REG_CONTROL, UC_ARM_REG_IPSR, UC_ARM_REG_LR,
+                               UC_ARM_REG_MSP, UC_ARM_REG_PC, UC_ARM_REG_PRIMASK, UC_ARM_REG_PSP,
+                               UC_ARM_REG_R0, UC_ARM_REG_R1, UC_ARM_REG_R2, UC_ARM_REG_R3, UC_ARM_REG_R12,
+                               UC_ARM_REG_SP, UC_ARM_REG_XPSR, UC_CPU_ARM_CORTEX_M4)
+
+from .bus import Irq, Peripheral
+from .trace import Trace
+
+FLASH_BASE = 0x08000000
+FLASH_SIZE = 1024 * 1024
+SRAM_BASE, SRAM_SIZE = 0x20000000, 128 * 1024
+CCM_BASE, CCM_SIZE = 0x10000000, 64 * 1024
+SYSMEM_BASE, SYSMEM_SIZE = 0x1FFF0000, 0x10000
+PERIPH_BASE, PERIPH_SIZE = 0x40000000, 0x20000000
+PPB_BASE, PPB_SIZE = 0xE0000000, 0x00100000
+EXC_RETURN_EXIT = 8  # Unicorn's (QEMU's) EXCP_EXCEPTION_EXIT
+PS_PER_S = 10 ** 12
+FRAME_REGS = (UC_ARM_REG_R0, UC_ARM_REG_R1, UC_ARM_REG_R2, UC_ARM_REG_R3, UC_ARM_REG_R12, UC_ARM_REG_LR)
+
+
+class Fault(Exception):
+    """The emulated firmware did what the machine does not model (an access to no memory, a fault):
+    the message names the address and the PC."""
+
+
+def thumb_instructions(code: bytes) -> int:
+    """How many Thumb-2 instructions a block's bytes hold: a halfword whose top five bits are
+    0b11101, 0b11110 or 0b11111 starts a 32-bit instruction (ARMv7-M A5.1)."""
+    n, i, end = 0, 0, len(code) - 1
+    while i < end:
+        n += 1
+        i += 4 if (code[i + 1] >> 3) >= 0b11101 else 2
+    return n
+
+
+class Machine:
+    """The chip. `models` are the peripheral models (Peripheral subclasses) mapped at their base;
+    `core` the core peripherals (NVIC, SCB, SysTick) as one model at 0xE000E000; the machine owns
+    flash, RAM, the CPU and time. `clocks` is the RCC model (what sets SYSCLK)."""
+
+    def __init__(self) -> None:
+        self.now_ps = 0
+        self.trace = Trace()
+        self.flash = (ctypes.c_ubyte * FLASH_SIZE)()
+        ctypes.memset(self.flash, 0xFF, FLASH_SIZE)
+        self._flash_view = memoryview(self.flash).cast("B")
+        self.uc = Uc(UC_ARCH_ARM, UC_MODE_THUMB | UC_MODE_MCLASS)
+        self.uc.ctl_set_cpu_model(UC_CPU_ARM_CORTEX_M4)
+        for base in (FLASH_BASE, 0):
+            self.uc.mem_map_ptr(base, FLASH_SIZE, UC_PROT_READ | UC_PROT_EXEC, ctypes.addressof(self.flash))
+        self.uc.mem_map(SRAM_BASE, SRAM_SIZE, UC_PROT_ALL)
+        self.uc.mem_map(CCM_BASE, CCM_SIZE, UC_PROT_ALL & ~UC_PROT_EXEC)  # CCM: data only (RM0090 2.3.1)
+        self.uc.mem_map(SYSMEM_BASE, SYSMEM_SIZE, UC_PROT_READ)
+        self.models: list[Peripheral] = []
+        self._by_page: dict[int, Peripheral] = {}
+        self._irqs: dict[int, Irq] = {}
+        self.clocks = None
+        self.core = None           # core_peripherals.CorePeripherals, set by attach_core
+        self.flash_if = None       # the FLASH interface model (programs stores into flash)
+        self._block_cache: dict[int, int] = {}
+        self._cycle_ps = PS_PER_S // 16_000_000
+        self._horizon_ps = 0
+        self._stop_requested = False
+        self._reset_requested = False
+        self._pending_store = None
+        self._cpu_fault: str | None = None
+        self.instructions = 0
+        self.exceptions_taken = 0
+        self._unmask_at: set[int] = set()  # flash offsets of CPSIE i / MSR PRIMASK|BASEPRI
+        self._active: list[tuple[int, int]] = []  # (exception number, EXC_RETURN) of active exceptions
+        self.uc.mmio_map(PERIPH_BASE, PERIPH_SIZE, self._mmio_read, PERIPH_BASE, self._mmio_write, PERIPH_BASE)
+        self.uc.mmio_map(PPB_BASE, PPB_SIZE, self._mmio_read, PPB_BASE, self._mmio_write, PPB_BASE)
+        self.uc.hook_add(UC_HOOK_BLOCK, self._on_block)
+        self.uc.hook_add(UC_HOOK_INTR, self._on_interrupt)
+        self.uc.hook_add(UC_HOOK_MEM_WRITE_PROT, self._on_flash_store, begin=0, end=SYSMEM_BASE - 1)
+
+    # ---- wiring
+
+    def add(self, model: Peripheral) -> Peripheral:
+        """Map a model at its base (its size in 1 KB pages; models never share a page)."""
+        for page in range(model.base >> 10, (model.base + model.size + 1023) >> 10):
+            if page in self._by_page:
+                raise ValueError(f"{model.name} overlaps {self._by_page[page].name}")
+            self._by_page[page] = model
+        self.models.append(model)
+        return model
+
+    def attach_core(self, core) -> None:
+        """The System Control Space model (core_peripherals.CorePeripherals)."""
+        self.core = self.add(core)
+
+    def irq(self, number: int) -> Irq:
+        """The interrupt line IRQ `number` (exception 16 + number)."""
+        if number not in self._irqs:
+            self._irqs[number] = Irq(number, self._irq_changed)
+        return self._irqs[number]
+
+    def _irq_changed(self, number: int, level: bool) -> None:
+        if self.core is not None:
+            self.core.nvic_level(16 + number, level)
+        self.stop_soon()
+
+    # ---- what models may ask (bus.MachineView)
+
+    def reschedule(self) -> None:
+        self.stop_soon()
+
+    def stop_soon(self) -> None:
+        """End the current run slice at the next block boundary (an interrupt may be due)."""
+        self._stop_requested = True
+        self._horizon_ps = self.now_ps
+
+    def flash_bytes(self):
+        return self._flash_view
+
+    def flash_changed(self, offset: int, size: int) -> None:
+        """Code translated from the changed flash is stale: drop it (both mappings)."""
+        for base in (FLASH_BASE, 0):
+            self.uc.ctl_remove_cache(base + offset, base + offset + size)
+        self._block_cache.clear()
+        self._scan_unmask(offset, size)
+
+    def _scan_unmask(self, offset: int, size: int) -> None:
+        """A pending exception that PRIMASK or BASEPRI holds back must be taken right after the
+        instruction that lowers them, which changes no memory the machine would see: find every
+        CPSIE i (0xB662) and MSR PRIMASK/BASEPRI/BASEPRI_MAX, Rn (0xF38n 0x881x; ARMv7-M B5.2.3)
+        in the changed flash and stop the run after each one, before the next instruction (a data word that happens to look
+        like one only costs a needless stop)."""
+        lo, hi = max(0, (offset & ~1) - 4), min(FLASH_SIZE, offset + size + 4)
+        hw = np.frombuffer(self._flash_view[lo:hi], dtype="<u2")
+        cps = np.flatnonzero(hw == 0xB662)
+        msr = np.flatnonzero(((hw[:-1] & 0xFFF0) == 0xF380) & (hw[1:] >= 0x8810) & (hw[1:] <= 0x8812))
+        # the hook runs before the instruction at its address: hook the one after the unmasking one
+        for at in [lo + 2 * int(i) + 2 for i in cps] + [lo + 2 * int(i) + 4 for i in msr]:
+            if at not in self._unmask_at:
+                self._unmask_at.add(at)
+                for base in (FLASH_BASE, 0):
+                    self.uc.hook_add(UC_HOOK_CODE, self._on_unmask, begin=base + at, end=base + at)
+
+    def _on_unmask(self, uc, address: int, size: int, _user) -> None:
+        if self.core is not None and self.core.highest_pending() is not None:
+            self.stop_soon()
+            uc.emu_stop()
+
+    def system_reset(self) -> None:
+        self._reset_requested = True
+        self.stop_soon()
+
+    # ---- memory helpers
+
+    def load_flash(self, offset: int, data: bytes) -> None:
+        ctypes.memmove(ctypes.addressof(self.flash) + offset, data, len(data))
+        self.flash_changed(offset, len(data))
+
+    def map_sysmem(self, address: int, data: bytes) -> None:
+        self.uc.mem_write(address, data)
+
+    def read32(self, address: int) -> int:
+        return struct.unpack("<I", self.uc.mem_read(address, 4))[0]
+
+    # ---- time
+
+    def set_sysclk(self, hz: int) -> None:
+        self._cycle_ps = max(1, PS_PER_S // hz)
+
+    def cycles_to_ps(self, cycles: int) -> int:
+        return cycles * self._cycle_ps
+
+    def _on_block(self, uc, address: int, size: int, _user) -> None:
+        n = self._block_cache.get(address)
+        if n is None:
+            n = thumb_instructions(bytes(uc.mem_read(address, size)))
+            self._block_cache[address] = n
+        self.instructions += n
+        self.now_ps += n * self._cycle_ps
+        if self.now_ps >= self._horizon_ps:
+            uc.emu_stop()
+
+    # ---- memory-mapped I/O
+
+    def _model_at(self, address: int) -> Peripheral | None:
+        return self._by_page.get(address >> 10)
+
+    def _mmio_read(self, uc, offset: int, size: int, base: int) -> int:
+        address = base + offset
+        model = self._model_at(address)
+        if model is None:
+            return 0  # reserved space reads as zero here (silicon: a bus fault for most of it)
+        model.advance(self.now_ps)
+        return model.read(address - model.base, size) & ((1 << (8 * size)) - 1)
+
+    def _mmio_write(self, uc, offset: int, size: int, value: int, base: int) -> None:
+        address = base + offset
+        model = self._model_at(address)
+        if model is None:
+            return
+        model.advance(self.now_ps)
+        model.write(address - model.base, size, value & ((1 << (8 * size)) - 1))
+        if model is self.core:
+            self.stop_soon()  # enables, pends, priorities: an exception may be due at once
+            return
+        t = model.next_event()  # the write may have scheduled something sooner than this slice's end
+        if t is not None and t < self._horizon_ps:
+            self._horizon_ps = t
+
+    def _on_flash_store(self, uc, access, address: int, size: int, value: int, _user) -> bool:
+        """A store into the flash (or its alias): the FLASH interface decides what it does; the
+        run stops here and resumes after the instruction (run_slice)."""
+        if address >= FLASH_SIZE and not FLASH_BASE <= address < FLASH_BASE + FLASH_SIZE:
+            self._cpu_fault = f"store to read-only memory at 0x{address:08x}"
+            return False
+        self._pending_store = (address & (FLASH_SIZE - 1), size, value & ((1 << (8 * size)) - 1))
+        return False
+
+    # ---- exceptions
+
+    def _on_interrupt(self, uc, intno: int, _user) -> None:
+        if intno == EXC_RETURN_EXIT:
+            self._exception_return()
+        else:
+            self._cpu_fault = f"CPU exception {intno} at pc 0x{uc.reg_read(UC_ARM_REG_PC):08x}"
+        uc.emu_stop()
+
+    def execution_priority(self) -> int:
+        """B1.5.4: the lowest (most urgent) of the active exceptions' group priorities, PRIMASK
+        (0) and BASEPRI; 256 when nothing boosts it (thread mode)."""
+        prio = 256
+        for number, _ in self._active:
+            prio = min(prio, self.core.group_priority(number))
+        basepri = self.uc.reg_read(UC_ARM_REG_BASEPRI) & 0xFF
+        if basepri:
+            prio = min(prio, self.core.group_priority_of(basepri))
+        if self.uc.reg_read(UC_ARM_REG_PRIMASK) & 1:
+            prio = min(prio, 0)
+        return prio
+
+    def take_pending(self) -> bool:
+        """Enter the pending exception that may preempt now, if any (B1.5.6)."""
+        number = self.core.highest_pending()
+        if number is None or self.core.group_priority(number) >= self.execution_priority():
+            return False
+        self._enter(number)
+        return True
+
+    def _enter(self, number: int) -> None:
+        uc = self.uc
+        control = uc.reg_read(UC_ARM_REG_CONTROL)
+        if control & 0b100:
+            raise Fault("the firmware used the FPU (CONTROL.FPCA set): extended frames are not modelled")
+        handler_mode = bool(self._active)
+        on_psp = not handler_mode and bool(control & 0b10)
+        sp = uc.reg_read(UC_ARM_REG_PSP if on_psp else UC_ARM_REG_MSP)
+        xpsr = uc.reg_read(UC_ARM_REG_XPSR)
+        pad = sp & 4
+        sp = (sp - 32) & ~7
+        frame = [uc.reg_read(r) for r in FRAME_REGS] + [uc.reg_read(UC_ARM_REG_PC),
+                                                        (xpsr & ~(1 << 9)) | ((1 << 9) if pad else 0)]
+        uc.mem_write(sp, struct.pack("<8I", *(v & 0xFFFFFFFF for v in frame)))
+        uc.reg_write(UC_ARM_REG_PSP if on_psp else UC_ARM_REG_MSP, sp)
+        exc_return = 0xFFFFFFF1 if handler_mode else (0xFFFFFFFD if on_psp else 0xFFFFFFF9)
+        self._active.append((number, exc_return))
+        self.core.activate(number)
+        self.exceptions_taken += 1
+        vector = self.read32((self.core.vtor + 4 * number) & 0xFFFFFFFF)
+        uc.reg_write(UC_ARM_REG_IPSR, number)
+        uc.reg_write(UC_ARM_REG_LR, exc_return)
+        if not on_psp:
+            uc.reg_write(UC_ARM_REG_SP, sp)
+        uc.reg_write(UC_ARM_REG_PC, vector | 1)
+        self.now_ps += 12 * self._cycle_ps  # exception entry: 12 cycles (Cortex-M4 TRM 3.3.1)
+
+    def _exception_return(self) -> None:
+        uc = self.uc
+        if not self._active:
+            self._cpu_fault = "exception return with no active exception"
+            return
+        number, exc_return = self._active.pop()
+        self.core.deactivate(number)
+        to_psp = (exc_return & 0xF) == 0xD
+        sp = uc.reg_read(UC_ARM_REG_PSP if to_psp else UC_ARM_REG_MSP)
+        r0, r1, r2, r3, r12, lr, pc, xpsr = struct.unpack("<8I", uc.mem_read(sp, 32))
+        sp += 32 + (4 if xpsr & (1 << 9) else 0)
+        for reg, value in zip(FRAME_REGS, (r0, r1, r2, r3, r12, lr)):
+            uc.reg_write(reg, value)
+        uc.reg_write(UC_ARM_REG_PSP if to_psp else UC_ARM_REG_MSP, sp)
+        uc.reg_write(UC_ARM_REG_XPSR, xpsr & ~(1 << 9))
+        uc.reg_write(UC_ARM_REG_IPSR, self._active[-1][0] if self._active else 0)
+        if not to_psp:
+            uc.reg_write(UC_ARM_REG_SP, sp)
+        uc.reg_write(UC_ARM_REG_PC, pc | 1)
+        self.now_ps += 10 * self._cycle_ps  # exception return (TRM 3.3.1)
+
+    # ---- reset and running
+
+    def reset(self) -> None:
+        """A system reset (power-on or SYSRESETREQ/IWDG): every model to its reset state, the CPU
+        from the vector table at 0 (MSP from word 0, PC from word 1); RAM keeps its contents."""
+        for model in self.models:
+            model.reset()
+        self._active.clear()
+        self._reset_requested = False
+        self._pending_store = None
+        uc = self.uc
+        uc.reg_write(UC_ARM_REG_PRIMASK, 0)
+        uc.reg_write(UC_ARM_REG_BASEPRI, 0)
+        uc.reg_write(UC_ARM_REG_CONTROL, 0)
+        uc.reg_write(UC_ARM_REG_IPSR, 0)
+        msp = self.read32(0)
+        uc.reg_write(UC_ARM_REG_MSP, msp)
+        uc.reg_write(UC_ARM_REG_SP, msp)
+        uc.reg_write(UC_ARM_REG_LR, 0xFFFFFFFF)
+        uc.reg_write(UC_ARM_REG_PC, self.read32(4) | 1)
+
+    def next_event_ps(self) -> int | None:
+        times = [t for t in (m.next_event() for m in self.models) if t is not None]
+        return min(times) if times else None
+
+    def _deliver_events(self) -> None:
+        for model in self.models:
+            t = model.next_event()
+            if t is not None and t <= self.now_ps:
+                model.advance(self.now_ps)
+
+    def run_until(self, t_end_ps: int) -> None:
+        """Run the firmware until emulated time t_end_ps."""
+        while self.now_ps < t_end_ps:
+            self.run_slice(t_end_ps)
+
+    def run_slice(self, t_limit_ps: int) -> None:
+        """One stretch of execution up to the next event or t_limit_ps, then the events due, a
+        reset if one was asked for, and the exception that is due."""
+        if self.clocks is not None:
+            self.set_sysclk(self.clocks.sysclk_hz())
+        nxt = self.next_event_ps()
+        self._horizon_ps = min(t_limit_ps, nxt) if nxt is not None else t_limit_ps
+        self._stop_requested = False
+        if self._horizon_ps > self.now_ps and not self._stalled():
+            pc = self.uc.reg_read(UC_ARM_REG_PC)
+            try:
+                self.uc.emu_start(pc | 1, 0xFFFFFFFF)
+            except UcError as exc:
+                if self._pending_store is not None:
+                    self._finish_flash_store()
+                else:
+                    raise Fault(f"{self._cpu_fault or exc} (pc 0x{self.uc.reg_read(UC_ARM_REG_PC):08x})") from None
+        if self._cpu_fault:
+            fault, self._cpu_fault = self._cpu_fault, None
+            raise Fault(fault)
+        if self.now_ps < self._horizon_ps and self._horizon_ps == t_limit_ps and self._stalled():
+            self.now_ps = self._horizon_ps
+        self._deliver_events()
+        if self._reset_requested:
+            self.reset()
+            return
+        while self.take_pending():
+            pass
+
+    def _stalled(self) -> bool:
+        """The CPU waits for the flash (RM0090 3.5: a fetch from flash during an erase or a
+        program stalls): time jumps to the end of the operation."""
+        if self.flash_if is None:
+            return False
+        until = self.flash_if.busy_until_ps()
+        if until is None or until <= self.now_ps:
+            return False
+        pc = self.uc.reg_read(UC_ARM_REG_PC)
+        if pc < FLASH_SIZE or FLASH_BASE <= pc < FLASH_BASE + FLASH_SIZE:
+            self.now_ps = min(until, self._horizon_ps) if self._horizon_ps > self.now_ps else until
+            return True
+        return False
+
+    def _finish_flash_store(self) -> None:
+        offset, size, value = self._pending_store
+        self._pending_store = None
+        if self.flash_if is not None:
+            self.flash_if.advance(self.now_ps)
+            self.flash_if.program(offset, size, value)
+        pc = self.uc.reg_read(UC_ARM_REG_PC)
+        first = struct.unpack("<H", self.uc.mem_read(pc, 2))[0]
+        self.uc.reg_write(UC_ARM_REG_PC, (pc + (4 if (first >> 11) >= 0b11101 else 2)) | 1)
+        self.now_ps += self._cycle_ps

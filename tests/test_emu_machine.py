@@ -1,0 +1,99 @@
+"""The emulated Cortex-M4 (latpanel.emu.machine) on a small program of its own (tests/emu/core_test.c,
+built here with arm-none-eabi-gcc): exception entry and return as ARMv7-M B1.5 specifies them,
+preemption by priority, PRIMASK holding an interrupt back until the CPSIE, SysTick's period, and
+SYSRESETREQ restarting from the vector table with RAM kept. Expected values are the architecture's,
+worked out by hand in each test."""
+from __future__ import annotations
+
+import shutil
+import struct
+import subprocess
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("unicorn")
+
+from latpanel.emu.core_peripherals import CorePeripherals  # noqa: E402
+from latpanel.emu.machine import Machine, thumb_instructions  # noqa: E402
+
+HERE = Path(__file__).resolve().parent / "emu"
+FIELDS = ("magic systicks o0 o1 o2 o3 o4 o5 o6 o7 order_n nested_seen sp_restored r4_kept resets done").split()
+CYCLE_PS = 10 ** 12 // 16_000_000  # no RCC model here: the machine runs at HSI's 16 MHz
+
+
+@pytest.fixture(scope="module")
+def program(tmp_path_factory) -> bytes:
+    if shutil.which("arm-none-eabi-gcc") is None:
+        pytest.skip("arm-none-eabi-gcc not installed")
+    out = tmp_path_factory.mktemp("core_test")
+    elf, binary = out / "core_test.elf", out / "core_test.bin"
+    subprocess.run(["arm-none-eabi-gcc", "-mcpu=cortex-m4", "-mthumb", "-Os", "-std=c11", "-Wall", "-Wextra",
+                    "-Werror", "-nostdlib", "-ffreestanding", "-T", str(HERE / "core_test.ld"),
+                    str(HERE / "core_test.c"), "-o", str(elf)], check=True)
+    subprocess.run(["arm-none-eabi-objcopy", "-O", "binary", str(elf), str(binary)], check=True)
+    return binary.read_bytes()
+
+
+def results(machine) -> dict:
+    return dict(zip(FIELDS, struct.unpack("<16I", machine.uc.mem_read(0x20000000, 64))))
+
+
+def boot(program: bytes, monkeypatch=None, entries=None) -> Machine:
+    m = Machine()
+    m.attach_core(CorePeripherals(m))
+    m.load_flash(0, program)
+    if entries is not None:
+        real = Machine._enter
+
+        def enter(self, number):
+            entries.append((number, self.now_ps))
+            real(self, number)
+
+        monkeypatch.setattr(Machine, "_enter", enter)
+    m.reset()
+    return m
+
+
+def run_until_done(m: Machine, done: int, limit_ms: int = 50) -> dict:
+    for _ in range(limit_ms * 10):
+        m.run_slice(m.now_ps + 10 ** 8)  # 0.1 ms of emulated time a slice
+        r = results(m)
+        if r["done"] == done:
+            return r
+    raise AssertionError(f"the program did not reach done={done}: {results(m)}")
+
+
+def test_thumb_instruction_counting_follows_the_encoding_rule():
+    # movs r0,#1 (16) ; bl (32) ; str.w (32) ; bx lr (16)
+    code = bytes([0x01, 0x20, 0x00, 0xF0, 0x00, 0xF8, 0xC1, 0xF8, 0x00, 0x00, 0x70, 0x47])
+    assert thumb_instructions(code) == 4
+
+
+def test_preemption_order_primask_and_the_frame_are_as_armv7m_says(program):
+    r = run_until_done(boot(program), done=1)
+    # IRQ0 (priority 0xC0) pends IRQ1 (0x40): IRQ1 preempts it at once (10, 20, 11), then thread mode
+    # goes on (1); with PRIMASK set the pended IRQ1 waits (2) and runs right after CPSIE (20, 3)
+    assert [r[f"o{k}"] for k in range(r["order_n"])] == [10, 20, 11, 1, 2, 20, 3]
+    assert r["nested_seen"] == 1
+    assert r["sp_restored"] == 1 and r["r4_kept"] == 1  # the frame is unstacked exactly, callee-saved kept
+
+
+def test_systick_interrupts_come_every_reload_plus_one_cycles(program, monkeypatch):
+    entries: list = []
+    m = boot(program, monkeypatch, entries)
+    r = run_until_done(m, done=1)
+    assert r["systicks"] == 5
+    ticks = [t for number, t in entries if number == 15]
+    assert len(ticks) == 5
+    period = 1000 * CYCLE_PS  # RVR = 999: RVR + 1 cycles (B3.3.1)
+    for a, b in zip(ticks, ticks[1:]):
+        # taken at the first block boundary after the count reaches 0: the polling loop is a few
+        # instructions, the handler's entry and return a couple of dozen cycles
+        assert period - 40 * CYCLE_PS <= b - a <= period + 40 * CYCLE_PS, (b - a) / CYCLE_PS
+
+
+def test_sysresetreq_restarts_from_the_vector_table_and_keeps_ram(program):
+    m = boot(program)
+    r = run_until_done(m, done=2)
+    assert r["resets"] == 1 and r["magic"] == 0x5EC0DE
