@@ -8,10 +8,11 @@ when PG is set); SRAM1+SRAM2 128 KB at 0x20000000, CCM 64 KB at 0x10000000; syst
 0x1FFF0000 with the unique ID and the flash size word; the peripheral buses at 0x40000000-0x5FFFFFFF
 and the private peripheral bus at 0xE0000000 are memory-mapped I/O to the models.
 
-Time: every translated block adds its instruction count (decoded from its Thumb-2 encodings) times
-the cycle time of SYSCLK; one cycle per instruction is the model (instruction timing comes with the
-Cortex-M4 figures). Models' events (a timer update, a received byte) are delivered when emulated
-time reaches them, between blocks; an interrupt a model raises is taken at the next block boundary.
+Time: every translated block adds its instruction count (decoded from its Thumb-2 encodings, by a
+block hook in C: block_counter.c) times the cycle time of SYSCLK; one cycle per instruction is the
+model (instruction timing comes with the Cortex-M4 figures). Models' events (a timer update, a
+received byte) are delivered when emulated time reaches them, between blocks; an interrupt a model
+raises is taken at the next block boundary.
 
 Exceptions (ARMv7-M Architecture Reference Manual B1.5): the pending exception of highest priority
 whose group priority beats the current execution priority (active exceptions, PRIMASK, BASEPRI) is
@@ -26,6 +27,7 @@ from __future__ import annotations
 
 import ctypes
 import struct
+from pathlib import Path
 
 import numpy as np
 from unicorn import (UC_ARCH_ARM, UC_HOOK_BLOCK, UC_HOOK_CODE, UC_HOOK_INTR, UC_HOOK_MEM_WRITE_PROT, UC_MODE_MCLASS,
@@ -65,6 +67,21 @@ def thumb_instructions(code: bytes) -> int:
     return n
 
 
+class _BlockCounter(ctypes.Structure):
+    _fields_ = [("instructions", ctypes.c_uint64), ("limit", ctypes.c_uint64), ("flash", ctypes.c_void_p),
+                ("flash_size", ctypes.c_uint64), ("sram", ctypes.c_void_p), ("sram_size", ctypes.c_uint64),
+                ("emu_stop", ctypes.c_void_p), ("blocks", ctypes.c_uint64)]
+
+
+def _counter_library():
+    from ..cbuild import shared_library
+    from ..resources import installed
+
+    here = Path(__file__).resolve().parent
+    return ctypes.CDLL(str(shared_library("lpemu", [here / "block_counter.c"], [here], {},
+                                          what="the emulator's block counter", strict=not installed())))
+
+
 class Machine:
     """The chip. `models` are the peripheral models (Peripheral subclasses) mapped at their base;
     `core` the core peripherals (NVIC, SCB, SysTick) as one model at 0xE000E000; the machine owns
@@ -80,7 +97,8 @@ class Machine:
         self.uc.ctl_set_cpu_model(UC_CPU_ARM_CORTEX_M4)
         for base in (FLASH_BASE, 0):
             self.uc.mem_map_ptr(base, FLASH_SIZE, UC_PROT_READ | UC_PROT_EXEC, ctypes.addressof(self.flash))
-        self.uc.mem_map(SRAM_BASE, SRAM_SIZE, UC_PROT_ALL)
+        self.sram = (ctypes.c_ubyte * SRAM_SIZE)()
+        self.uc.mem_map_ptr(SRAM_BASE, SRAM_SIZE, UC_PROT_ALL, ctypes.addressof(self.sram))
         self.uc.mem_map(CCM_BASE, CCM_SIZE, UC_PROT_ALL & ~UC_PROT_EXEC)  # CCM: data only (RM0090 2.3.1)
         self.uc.mem_map(SYSMEM_BASE, SYSMEM_SIZE, UC_PROT_READ)
         self.models: list[Peripheral] = []
@@ -89,20 +107,21 @@ class Machine:
         self.clocks = None
         self.core = None           # core_peripherals.CorePeripherals, set by attach_core
         self.flash_if = None       # the FLASH interface model (programs stores into flash)
-        self._block_cache: dict[int, int] = {}
         self._cycle_ps = PS_PER_S // 16_000_000
         self._horizon_ps = 0
         self._stop_requested = False
         self._reset_requested = False
         self._pending_store = None
         self._cpu_fault: str | None = None
-        self.instructions = 0
         self.exceptions_taken = 0
         self._unmask_at: set[int] = set()  # flash offsets of CPSIE i / MSR PRIMASK|BASEPRI
         self._active: list[tuple[int, int]] = []  # (exception number, EXC_RETURN) of active exceptions
         self.uc.mmio_map(PERIPH_BASE, PERIPH_SIZE, self._mmio_read, PERIPH_BASE, self._mmio_write, PERIPH_BASE)
         self.uc.mmio_map(PPB_BASE, PPB_SIZE, self._mmio_read, PPB_BASE, self._mmio_write, PPB_BASE)
-        self.uc.hook_add(UC_HOOK_BLOCK, self._on_block)
+        self._counter = _BlockCounter(flash=ctypes.addressof(self.flash), flash_size=FLASH_SIZE,
+                                      sram=ctypes.addressof(self.sram), sram_size=SRAM_SIZE, limit=0)
+        self._counted = 0  # counter value that now_ps includes
+        self._hook_native_counter()
         self.uc.hook_add(UC_HOOK_INTR, self._on_interrupt)
         self.uc.hook_add(UC_HOOK_MEM_WRITE_PROT, self._on_flash_store, begin=0, end=SYSMEM_BASE - 1)
 
@@ -141,6 +160,7 @@ class Machine:
         """End the current run slice at the next block boundary (an interrupt may be due)."""
         self._stop_requested = True
         self._horizon_ps = self.now_ps
+        self._counter.limit = 0
 
     def flash_bytes(self):
         return self._flash_view
@@ -149,7 +169,6 @@ class Machine:
         """Code translated from the changed flash is stale: drop it (both mappings)."""
         for base in (FLASH_BASE, 0):
             self.uc.ctl_remove_cache(base + offset, base + offset + size)
-        self._block_cache.clear()
         self._scan_unmask(offset, size)
 
     def _scan_unmask(self, offset: int, size: int) -> None:
@@ -170,6 +189,7 @@ class Machine:
                     self.uc.hook_add(UC_HOOK_CODE, self._on_unmask, begin=base + at, end=base + at)
 
     def _on_unmask(self, uc, address: int, size: int, _user) -> None:
+        self._sync()
         if self.core is not None and self.core.highest_pending() is not None:
             self.stop_soon()
             uc.emu_stop()
@@ -198,15 +218,33 @@ class Machine:
     def cycles_to_ps(self, cycles: int) -> int:
         return cycles * self._cycle_ps
 
-    def _on_block(self, uc, address: int, size: int, _user) -> None:
-        n = self._block_cache.get(address)
-        if n is None:
-            n = thumb_instructions(bytes(uc.mem_read(address, size)))
-            self._block_cache[address] = n
-        self.instructions += n
-        self.now_ps += n * self._cycle_ps
-        if self.now_ps >= self._horizon_ps:
-            uc.emu_stop()
+    def _hook_native_counter(self) -> None:
+        from unicorn.unicorn_py3.unicorn import uclib
+
+        lib = _counter_library()
+        self._counter_lib = lib  # kept: the hook points into it
+        self._counter.emu_stop = ctypes.cast(uclib.uc_emu_stop, ctypes.c_void_p).value
+        handle = ctypes.c_size_t()
+        status = uclib.uc_hook_add(self.uc._uch, ctypes.byref(handle), UC_HOOK_BLOCK,
+                                   ctypes.cast(lib.lp_block_hook, ctypes.c_void_p),
+                                   ctypes.cast(ctypes.pointer(self._counter), ctypes.c_void_p), 1, 0)
+        if status != 0:
+            raise Fault(f"cannot install the block counter (unicorn error {status})")
+
+    @property
+    def instructions(self) -> int:
+        return self._counter.instructions
+
+    def _sync(self) -> None:
+        """now_ps up to the instructions counted so far (at the current SYSCLK)."""
+        n = self._counter.instructions
+        self.now_ps += (n - self._counted) * self._cycle_ps
+        self._counted = n
+
+    def _set_limit(self) -> None:
+        """Stop the run once emulated time reaches the horizon."""
+        ahead = self._horizon_ps - self.now_ps
+        self._counter.limit = self._counted + (max(0, ahead) + self._cycle_ps - 1) // self._cycle_ps
 
     # ---- memory-mapped I/O
 
@@ -214,6 +252,7 @@ class Machine:
         return self._by_page.get(address >> 10)
 
     def _mmio_read(self, uc, offset: int, size: int, base: int) -> int:
+        self._sync()
         address = base + offset
         model = self._model_at(address)
         if model is None:
@@ -222,6 +261,7 @@ class Machine:
         return model.read(address - model.base, size) & ((1 << (8 * size)) - 1)
 
     def _mmio_write(self, uc, offset: int, size: int, value: int, base: int) -> None:
+        self._sync()
         address = base + offset
         model = self._model_at(address)
         if model is None:
@@ -231,11 +271,16 @@ class Machine:
         if model is self.core:
             self.stop_soon()  # enables, pends, priorities: an exception may be due at once
             return
+        if self.clocks is not None and model is self.clocks:
+            self.set_sysclk(self.clocks.sysclk_hz())  # a clock switch: the next instructions' time
+            self._set_limit()
         t = model.next_event()  # the write may have scheduled something sooner than this slice's end
         if t is not None and t < self._horizon_ps:
             self._horizon_ps = t
+            self._set_limit()
 
     def _on_flash_store(self, uc, access, address: int, size: int, value: int, _user) -> bool:
+        self._sync()
         """A store into the flash (or its alias): the FLASH interface decides what it does; the
         run stops here and resumes after the instruction (run_slice)."""
         if address >= FLASH_SIZE and not FLASH_BASE <= address < FLASH_BASE + FLASH_SIZE:
@@ -247,6 +292,7 @@ class Machine:
     # ---- exceptions
 
     def _on_interrupt(self, uc, intno: int, _user) -> None:
+        self._sync()
         if intno == EXC_RETURN_EXIT:
             self._exception_return()
         else:
@@ -367,10 +413,13 @@ class Machine:
         self._horizon_ps = min(t_limit_ps, nxt) if nxt is not None else t_limit_ps
         self._stop_requested = False
         if self._horizon_ps > self.now_ps and not self._stalled():
+            self._set_limit()
             pc = self.uc.reg_read(UC_ARM_REG_PC)
             try:
                 self.uc.emu_start(pc | 1, 0xFFFFFFFF)
+                self._sync()
             except UcError as exc:
+                self._sync()
                 if self._pending_store is not None:
                     self._finish_flash_store()
                 else:
