@@ -20,7 +20,15 @@ def configure(sim) -> None:
                      help="the board's layout when it differs from the firmware's (default: the same file)")
     sim.add_argument("--flash-file", metavar="PATH",
                      help="keep the board's flash in PATH (created erased when missing: a board with a bootloader "
-                          "and no application); firmware updates then run on it (default: no bootloader)")
+                          "and no application); firmware updates then run on it (default: no bootloader). With "
+                          "--board stm32f4: the chip's whole 1 MB flash, created from --image when missing")
+    sim.add_argument("--board", choices=("host", "stm32f4"), default="host",
+                     help="host (default): the firmware core on the host port with a virtual board; stm32f4: the "
+                          "real STM32F4 binaries (--image) on an emulated STM32F405 (Cortex-M4 emulation and "
+                          "peripheral models), the light decoded from its drive pins")
+    sim.add_argument("--image", metavar="FILE.bin",
+                     help="with --board stm32f4: what the chip's flash holds at 0x08000000, as make firmware "
+                          "BOARD=stm32f4 writes it (build/firmware/stm32f4-NAME/latpanel-full.bin)")
     link = sim.add_argument_group("link model")
     link.add_argument("--baud", type=number(int), default=0, metavar="B",
                       help="pace the link as an 8N1 UART at B baud, B/10 bytes per second (default 0: unpaced)")
@@ -59,6 +67,8 @@ def configure(sim) -> None:
 
 
 def _sim(args) -> int:
+    import os
+
     from ..layout.load import load_layout
 
     from ..outputs import PICTURE, VIDEO, check_output, check_picture_size
@@ -79,7 +89,20 @@ def _sim(args) -> int:
         pw, ph = layout.panel_mm
         k = 2 if args.beside_source else 1
         check_picture_size(k * pw * args.scale, ph * args.scale, f"--scale {args.scale:g}")
-    if args.flash_file:
+    panel = None
+    if args.board == "stm32f4":
+        if args.board_layout:
+            raise UserError("--board-layout is for --board host (the emulated board is wired as --layout says)")
+        from ..emu.panel import EmulatedPanel, read_image
+
+        if args.image is None and not (args.flash_file and os.path.exists(args.flash_file)):
+            raise UserError("--board stm32f4 needs --image FILE.bin (latpanel-full.bin) or an existing --flash-file")
+        if args.image is not None:
+            read_image(args.image)  # UserError (exit 2) for a missing or truncated image, before anything runs
+        panel = EmulatedPanel(args.layout, args.image, flash_file=args.flash_file)
+    elif args.image:
+        raise UserError("--image is for --board stm32f4")
+    elif args.flash_file:
         from ..sim.engine import check_flash_file
 
         check_flash_file(args.flash_file)  # UserError (exit 2) before anything is built
@@ -95,7 +118,7 @@ def _sim(args) -> int:
         pictures = output.Pictures(layout, args.scale, args.outlines, not args.no_modules, args.beside_source)
     try:
         runner = SimRunner(args.layout, config, board_layout_path=args.board_layout, speed=args.speed,
-                           tap_sent=1 if args.beside_source else False, flash_file=args.flash_file)
+                           tap_sent=1 if args.beside_source else False, flash_file=args.flash_file, panel=panel)
     except ValueError as exc:  # a board that does not fit the firmware (--board-layout)
         raise UserError(f"--board-layout: {exc}") from None
     except (OSError, RuntimeError) as exc:

@@ -31,6 +31,8 @@ class CorePeripherals(Peripheral):
         self.level = [False] * n
         self.active = [False] * n
         self.priority = [0] * n     # as written, upper PRIORITY_BITS kept
+        self._asserted: set[int] = set()      # lines whose level is high
+        self._latched_irqs: set[int] = set()  # IRQs (>= 16) latched pending
         self.vtor = 0
         self.prigroup = 0
         self.ccr = 0x200            # STKALIGN (B3.2.8; Cortex-M4 reset value)
@@ -70,14 +72,15 @@ class CorePeripherals(Peripheral):
     def highest_pending(self) -> int | None:
         self.advance(self.machine.now_ps)
         best = None
-        for number in range(2, len(self.latched)):
+        # only lines latched or asserted can be pending: a short scan instead of all 98
+        for number in sorted({n for n in range(2, 16) if self.latched[n]} | self._asserted | self._latched_irqs):
             if self.is_pending(number) and self._can_take(number):
                 if best is None or self.group_priority(number) < self.group_priority(best):
                     best = number
         return best
 
     def activate(self, number: int) -> None:
-        self.latched[number] = False
+        self._latch(number, False)
         self.active[number] = True
 
     def deactivate(self, number: int) -> None:
@@ -85,11 +88,17 @@ class CorePeripherals(Peripheral):
 
     def nvic_level(self, number: int, level: bool) -> None:
         if level and not self.level[number]:
-            self.latched[number] = True
+            self._latch(number, True)
         self.level[number] = level
+        (self._asserted.add if level else self._asserted.discard)(number)
+
+    def _latch(self, number: int, state: bool) -> None:
+        self.latched[number] = state
+        if number >= 16:
+            (self._latched_irqs.add if state else self._latched_irqs.discard)(number)
 
     def pend(self, number: int) -> None:
-        self.latched[number] = True
+        self._latch(number, True)
         self.machine.stop_soon()
 
     # ---- SysTick (B3.3): counts down at HCLK (CLKSOURCE = 1) or HCLK / 8
@@ -235,7 +244,7 @@ class CorePeripherals(Peripheral):
             first = 16 + (off & 0x1F) * 8
             for i in range(32):
                 if word >> i & 1 and first + i < len(self.latched):
-                    self.latched[first + i] = off < 0x280
+                    self._latch(first + i, off < 0x280)
         elif off == 0xD04:
             for bit, number, state in ((26, SYSTICK, True), (25, SYSTICK, False), (28, PENDSV, True),
                                        (27, PENDSV, False)):
@@ -247,7 +256,7 @@ class CorePeripherals(Peripheral):
             if word >> 16 == 0x05FA:  # VECTKEY (B3.2.6)
                 self.prigroup = (word >> 8) & 7
                 if word & (1 << 2):  # SYSRESETREQ
-                    self.machine.system_reset()
+                    self.machine.system_reset("software")
         elif off == 0xD10:
             self.scr = word
         elif off == 0xD14:
@@ -260,7 +269,7 @@ class CorePeripherals(Peripheral):
             self.fpccr = word
         elif off == 0xF00:  # STIR
             if (word & 0x1FF) < IRQ_LINES:
-                self.latched[16 + (word & 0x1FF)] = True
+                self._latch(16 + (word & 0x1FF), True)
 
     def _peek(self, off: int) -> int:
         if off == 0x010:

@@ -107,6 +107,7 @@ class Machine:
         self.clocks = None
         self.core = None           # core_peripherals.CorePeripherals, set by attach_core
         self.flash_if = None       # the FLASH interface model (programs stores into flash)
+        self.on_reset = None       # on_reset(kind): the RCC's reset flags
         self._cycle_ps = PS_PER_S // 16_000_000
         self._horizon_ps = 0
         self._stop_requested = False
@@ -194,7 +195,11 @@ class Machine:
             self.stop_soon()
             uc.emu_stop()
 
-    def system_reset(self) -> None:
+    def system_reset(self, kind: str | None = None) -> None:
+        """A reset at the end of this step; `kind` ("software": SYSRESETREQ) goes to on_reset, the
+        RCC's reset flags (a model that notes its own, the IWDG, passes none)."""
+        if kind is not None and self.on_reset is not None:
+            self.on_reset(kind)
         self._reset_requested = True
         self.stop_soon()
 

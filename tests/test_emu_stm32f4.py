@@ -1,0 +1,176 @@
+"""The real STM32F4 binaries (`make firmware BOARD=stm32f4`, latpanel-full.bin) on the emulated
+STM32F405 (latpanel.emu): the bootloader hands over to the application from reset, which answers
+HELLO with the layout's id and the version lp_core.h names; the clock falls back to the PLL on HSI
+when the crystal never starts; a frame sent over USART1 comes out of the drive pins, decoded by the
+pin board, as the frame through the CIE table; OE is never on while the latch or the address moves;
+and `latpanel sim --board stm32f4` serves it on a pty that `latpanel info` reads. Expected values
+come from the layout tool, the firmware's header and the protocol spec, not from the emulator."""
+from __future__ import annotations
+
+import json
+import re
+import select
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("unicorn")
+if shutil.which("arm-none-eabi-gcc") is None:
+    pytest.skip("arm-none-eabi-gcc not installed", allow_module_level=True)
+
+from firmware_build import make_firmware  # noqa: E402
+
+from latpanel.emu.panel import EmulatedPanel  # noqa: E402
+from latpanel.protocol import Packet, StreamDecoder, decode_packet, wire  # noqa: E402
+from latpanel.protocol.constants import PixelFormat  # noqa: E402
+from latpanel.protocol.frames import frame_packets  # noqa: E402
+from latpanel.protocol.messages import Ack, Hello, Info, Nak  # noqa: E402
+from latpanel.sim.engine import CIE_LEVELS  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+HEX256 = ROOT / "hw_layouts" / "hex256.json"
+BOARD_STM32F4 = 2  # protocol/SPEC.md INFO board_id
+MS = 1_000_000  # ns
+
+
+@pytest.fixture(scope="module")
+def image() -> Path:
+    out, _ = make_firmware("stm32f4", "hw_layouts/hex256.json")
+    return out / "latpanel-full.bin"
+
+
+def layout_id() -> int:
+    r = subprocess.run([sys.executable, "-m", "latpanel", "layout", "check", str(HEX256), "--json"],
+                       capture_output=True, text=True, check=True)
+    return int(json.loads(r.stdout)["layout_id"], 16)
+
+
+def core_version() -> int:
+    text = (ROOT / "firmware" / "src" / "lp_core.h").read_text()
+    m = re.search(r"#define LP_FIRMWARE_VERSION \(\((\d+)u << 16\) \| \((\d+)u << 8\) \| (\d+)u\)", text)
+    major, minor, patch = (int(g) for g in m.groups())
+    return (major << 16) | (minor << 8) | patch
+
+
+class Host:
+    """The host end of USART1 on an EmulatedPanel, stepped in emulated time."""
+
+    def __init__(self, panel: EmulatedPanel) -> None:
+        self.panel = panel
+        self.decoder = StreamDecoder(1024)
+        self.seq = 0
+        self.replies: list = []
+
+    def send(self, *messages) -> None:
+        data = b"".join(wire(m, (self.seq + k) & 0xFFFF) for k, m in enumerate(messages))
+        self.seq += len(messages)
+        self.panel.write(b"\x00" + data)
+
+    def run(self, ns: int) -> None:
+        self.panel.advance(ns)
+        for event in self.decoder.feed(self.panel.read()):
+            if isinstance(event, Packet):
+                self.replies.append(decode_packet(event))
+
+    def until(self, kind, ns_max: int, step_ns: int = MS, resend=None):
+        for k in range(ns_max // step_ns):
+            if resend is not None and k % 20 == 0:
+                self.send(resend)
+            self.run(step_ns)
+            found = [r for r in self.replies if isinstance(r, kind)]
+            if found:
+                return found[-1]
+        raise AssertionError(f"no {kind.__name__} within {ns_max / MS:.0f} ms: {self.replies[-5:]}")
+
+
+def test_from_reset_the_bootloader_starts_the_application_which_answers_hello(image):
+    panel = EmulatedPanel(HEX256, image)
+    host = Host(panel)
+    info = host.until(Info, 200 * MS, resend=Hello(host_version=1))
+    assert info.board_id == BOARD_STM32F4
+    assert info.layout_id == layout_id()
+    assert info.firmware_version == core_version()
+    assert info.flags & 0b01 and not info.flags & 0b10  # a bootloader present; the application answers
+    assert not panel.in_bootloader
+    rcc = panel.chip.rcc
+    assert rcc.sysclk_hz() == 168_000_000 and rcc.pclk2_hz() == 84_000_000  # clock.c's tree from HSE
+
+
+def test_without_a_crystal_the_clock_falls_back_to_the_pll_on_hsi(image):
+    panel = EmulatedPanel(HEX256, image, crystal=False)
+    info = Host(panel).until(Info, 300 * MS, resend=Hello(host_version=1))
+    assert info.board_id == BOARD_STM32F4
+    # clock.c: no HSE -> PLL from HSI 16 MHz with M = 16, N = 336, P = 2: still 168 MHz
+    assert panel.chip.rcc.sysclk_hz() == 168_000_000
+    assert not panel.chip.rcc.read(0x04, 4) & (1 << 22)  # PLLCFGR.PLLSRC = HSI
+
+
+def test_a_frame_comes_out_of_the_pins_as_the_frame_through_the_cie_table(image):
+    panel = EmulatedPanel(HEX256, image)
+    host = Host(panel)
+    info = host.until(Info, 200 * MS, resend=Hello(host_version=1))
+    rng = np.random.default_rng(7)
+    cells = rng.integers(0, 256, size=(256, 3), dtype=np.uint8)
+    cells[:8] = [[0, 0, 0], [255, 255, 255], [255, 0, 0], [0, 255, 0], [0, 0, 255], [1, 1, 1], [128, 128, 128],
+                 [254, 254, 254]]
+    host.replies.clear()
+    host.send(*frame_packets(1, cells, PixelFormat.RGB888, info.max_payload))
+    ack = None
+    for _ in range(60):
+        host.run(MS)
+        assert not [r for r in host.replies if isinstance(r, Nak)], host.replies
+        acks = [r for r in host.replies if isinstance(r, Ack) and r.frame_id == 1]
+        if acks:
+            ack = acks[-1]
+            break
+    assert ack is not None, f"no ACK for the frame: {host.replies[-5:]}"
+    before = panel.refreshes
+    for _ in range(40):  # two whole refreshes after the frame was taken
+        host.run(MS)
+        if panel.refreshes >= before + 2:
+            break
+    assert panel.refreshes >= before + 2, panel.stats()
+    light = panel.perceived()
+    depth = 8  # the displayed depth at the default settings (INFO max_bit_depth is the ceiling)
+    expected = (CIE_LEVELS[cells.astype(int)] >> (16 - depth)) / ((1 << depth) - 1)
+    # The pins' light is the on-time over the row's display time. The scan interrupt shifts the
+    # next row while OE is off, so every slot is followed by a dark gap: the whole picture is
+    # dimmed by one factor (the drive's duty), and within it every cell is its code's weight.
+    duty = light[1, 0]  # the white cell
+    print(f"drive duty: {duty:.4f} of the display time is lit at full white")
+    assert 0.3 < duty <= 1.0
+    assert np.abs(light - duty * expected).max() < 1.5 / ((1 << depth) - 1)
+    stats = panel.chip.pins.stats()
+    assert stats["latch_while_lit"] == 0 and stats["address_while_lit"] == 0 and stats["unknown_address"] == 0
+
+
+def test_latpanel_sim_board_stm32f4_serves_the_binary_on_a_pty_for_latpanel_info(image, tmp_path):
+    proc = subprocess.Popen([sys.executable, "-m", "latpanel", "sim", "--board", "stm32f4", "--image", str(image),
+                             "--layout", str(HEX256), "--speed", "0", "--duration", "5"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    try:
+        ready, _, _ = select.select([proc.stdout], [], [], 60)
+        assert ready, "latpanel sim printed no pty path"
+        pty = proc.stdout.readline().strip()
+        assert pty.startswith("/dev/"), (pty, proc.stderr.read() if proc.poll() is not None else "")
+        r = subprocess.run([sys.executable, "-m", "latpanel", "info", "--port", pty, "--json", "--timeout", "20"],
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr
+        info = json.loads(r.stdout)["info"]
+        assert info["board_id"] == BOARD_STM32F4 and int(info["layout_id"], 16) == layout_id()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=60)
+
+
+def test_a_truncated_image_is_one_line_and_exit_2(image, tmp_path):
+    cut = tmp_path / "cut.bin"
+    cut.write_bytes(image.read_bytes()[:2])
+    r = subprocess.run([sys.executable, "-m", "latpanel", "sim", "--board", "stm32f4", "--image", str(cut),
+                        "--layout", str(HEX256)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and r.stdout == ""
+    assert r.stderr.count("\n") == 1 and "cut.bin" in r.stderr, r.stderr
