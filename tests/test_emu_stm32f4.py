@@ -174,3 +174,27 @@ def test_a_truncated_image_is_one_line_and_exit_2(image, tmp_path):
                         "--layout", str(HEX256)], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and r.stdout == ""
     assert r.stderr.count("\n") == 1 and "cut.bin" in r.stderr, r.stderr
+
+
+def test_a_sim_url_runs_the_emulated_chip_and_refuses_a_chip_it_does_not_have(image):
+    import serial
+
+    import latpanel.sim.serial_url  # noqa: F401  (registers sim://)
+
+    port = serial.serial_for_url(f"sim://{HEX256}?chip=stm32f4&image={image}&speed=0", timeout=0.05)
+    try:
+        decoder, info = StreamDecoder(1024), None
+        for k in range(200):
+            if k % 20 == 0:
+                port.write(b"\x00" + wire(Hello(host_version=1), k))
+            for event in decoder.feed(port.read(4096)):
+                if isinstance(event, Packet) and isinstance(decode_packet(event), Info):
+                    info = decode_packet(event)
+            if info is not None:
+                break
+        assert info is not None and info.board_id == BOARD_STM32F4
+        assert type(port.runner.panel).__name__ == "EmulatedPanel"
+    finally:
+        port.close()
+    with pytest.raises(ValueError, match="chip"):
+        serial.serial_for_url(f"sim://{HEX256}?chip=stm32h7&image={image}")

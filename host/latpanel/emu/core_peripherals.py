@@ -69,6 +69,11 @@ class CorePeripherals(Peripheral):
             return bool(self.shcsr & (1 << (12 + number)))
         return True
 
+    def anything_pending(self) -> bool:
+        """A cheap first test: some line is asserted or latched (or SysTick may have counted)."""
+        self.advance(self.machine.now_ps)
+        return bool(self._asserted or self._latched_irqs or any(self.latched[2:16]))
+
     def highest_pending(self) -> int | None:
         self.advance(self.machine.now_ps)
         best = None

@@ -112,7 +112,7 @@ class Machine:
         self._horizon_ps = 0
         self._stop_requested = False
         self._reset_requested = False
-        self._pending_store = None
+        self._pending_stores: list = []
         self._cpu_fault: str | None = None
         self.exceptions_taken = 0
         self._unmask_at: set[int] = set()  # flash offsets of CPSIE i / MSR PRIMASK|BASEPRI
@@ -178,7 +178,7 @@ class Machine:
         CPSIE i (0xB662) and MSR PRIMASK/BASEPRI/BASEPRI_MAX, Rn (0xF38n 0x881x; ARMv7-M B5.2.3)
         in the changed flash and stop the run after each one, before the next instruction (a data word that happens to look
         like one only costs a needless stop)."""
-        lo, hi = max(0, (offset & ~1) - 4), min(FLASH_SIZE, offset + size + 4)
+        lo, hi = max(0, (offset & ~1) - 4), min(FLASH_SIZE, (offset + size + 5) & ~1)  # halfwords
         hw = np.frombuffer(self._flash_view[lo:hi], dtype="<u2")
         cps = np.flatnonzero(hw == 0xB662)
         msr = np.flatnonzero(((hw[:-1] & 0xFFF0) == 0xF380) & (hw[1:] >= 0x8810) & (hw[1:] <= 0x8812))
@@ -285,14 +285,20 @@ class Machine:
             self._set_limit()
 
     def _on_flash_store(self, uc, access, address: int, size: int, value: int, _user) -> bool:
+        """A store into the flash (or its alias). Unicorn completes the instruction (with its
+        address writeback) and writes the value into the buffer; the run stops at the next block
+        boundary (stopping inside the store would make Unicorn execute it again), and the machine
+        puts the old bytes back and hands each store to the FLASH interface, which programs it or
+        refuses it as the chip would (run_slice)."""
         self._sync()
-        """A store into the flash (or its alias): the FLASH interface decides what it does; the
-        run stops here and resumes after the instruction (run_slice)."""
         if address >= FLASH_SIZE and not FLASH_BASE <= address < FLASH_BASE + FLASH_SIZE:
             self._cpu_fault = f"store to read-only memory at 0x{address:08x}"
             return False
-        self._pending_store = (address & (FLASH_SIZE - 1), size, value & ((1 << (8 * size)) - 1))
-        return False
+        offset = address & (FLASH_SIZE - 1)
+        self._pending_stores.append((offset, size, value & ((1 << (8 * size)) - 1),
+                                     bytes(self._flash_view[offset:offset + size])))
+        self.stop_soon()
+        return True
 
     # ---- exceptions
 
@@ -319,6 +325,8 @@ class Machine:
 
     def take_pending(self) -> bool:
         """Enter the pending exception that may preempt now, if any (B1.5.6)."""
+        if not self.core.anything_pending():
+            return False
         number = self.core.highest_pending()
         if number is None or self.core.group_priority(number) >= self.execution_priority():
             return False
@@ -380,9 +388,11 @@ class Machine:
         from the vector table at 0 (MSP from word 0, PC from word 1); RAM keeps its contents."""
         for model in self.models:
             model.reset()
+        if self.clocks is not None:
+            self.set_sysclk(self.clocks.sysclk_hz())  # the reset clock (HSI)
         self._active.clear()
         self._reset_requested = False
-        self._pending_store = None
+        self._pending_stores = []
         uc = self.uc
         uc.reg_write(UC_ARM_REG_PRIMASK, 0)
         uc.reg_write(UC_ARM_REG_BASEPRI, 0)
@@ -413,7 +423,7 @@ class Machine:
         """One stretch of execution up to the next event or t_limit_ps, then the events due, a
         reset if one was asked for, and the exception that is due."""
         if self.clocks is not None:
-            self.set_sysclk(self.clocks.sysclk_hz())
+            self.set_sysclk(self.clocks.sysclk_hz())  # SWS may have followed SW by itself
         nxt = self.next_event_ps()
         self._horizon_ps = min(t_limit_ps, nxt) if nxt is not None else t_limit_ps
         self._stop_requested = False
@@ -425,10 +435,9 @@ class Machine:
                 self._sync()
             except UcError as exc:
                 self._sync()
-                if self._pending_store is not None:
-                    self._finish_flash_store()
-                else:
-                    raise Fault(f"{self._cpu_fault or exc} (pc 0x{self.uc.reg_read(UC_ARM_REG_PC):08x})") from None
+                raise Fault(f"{self._cpu_fault or exc} (pc 0x{self.uc.reg_read(UC_ARM_REG_PC):08x})") from None
+            if self._pending_stores:
+                self._finish_flash_stores()
         if self._cpu_fault:
             fault, self._cpu_fault = self._cpu_fault, None
             raise Fault(fault)
@@ -441,6 +450,10 @@ class Machine:
         while self.take_pending():
             pass
 
+    @staticmethod
+    def _in_flash(pc: int) -> bool:
+        return pc < FLASH_SIZE or FLASH_BASE <= pc < FLASH_BASE + FLASH_SIZE
+
     def _stalled(self) -> bool:
         """The CPU waits for the flash (RM0090 3.5: a fetch from flash during an erase or a
         program stalls): time jumps to the end of the operation."""
@@ -449,19 +462,26 @@ class Machine:
         until = self.flash_if.busy_until_ps()
         if until is None or until <= self.now_ps:
             return False
-        pc = self.uc.reg_read(UC_ARM_REG_PC)
-        if pc < FLASH_SIZE or FLASH_BASE <= pc < FLASH_BASE + FLASH_SIZE:
+        if self._in_flash(self.uc.reg_read(UC_ARM_REG_PC)):
             self.now_ps = min(until, self._horizon_ps) if self._horizon_ps > self.now_ps else until
             return True
         return False
 
-    def _finish_flash_store(self) -> None:
-        offset, size, value = self._pending_store
-        self._pending_store = None
-        if self.flash_if is not None:
+    def _finish_flash_stores(self) -> None:
+        stores, self._pending_stores = self._pending_stores, []
+        for offset, size, _, old in reversed(stores):  # the oldest bytes last: what was there before
+            self._flash_view[offset:offset + size] = old
+            self.flash_changed(offset, size)
+        if self.flash_if is None:
+            return
+        for offset, size, value, _ in stores:
             self.flash_if.advance(self.now_ps)
             self.flash_if.program(offset, size, value)
-        pc = self.uc.reg_read(UC_ARM_REG_PC)
-        first = struct.unpack("<H", self.uc.mem_read(pc, 2))[0]
-        self.uc.reg_write(UC_ARM_REG_PC, (pc + (4 if (first >> 11) >= 0b11101 else 2)) | 1)
-        self.now_ps += self._cycle_ps
+        # the code that stored runs from flash: it stalls until the programming is over (RM0090
+        # 3.5), so the time is the operation's end before any next instruction, with nothing else
+        # to run in between but events due before it (delivered in order by the slices that come)
+        until = self.flash_if.busy_until_ps()
+        nxt = self.next_event_ps()
+        if until is not None and (nxt is None or nxt >= until) and self._in_flash(self.uc.reg_read(UC_ARM_REG_PC)):
+            self.now_ps = max(self.now_ps, until)
+            self.flash_if.advance(self.now_ps)

@@ -15,6 +15,10 @@ Parameters (all optional):
     board    the board's layout file when it differs from the firmware's (default: the same)
     flash    the host port's flash file: a board with a bootloader whose logic runs on the file
              (created erased when missing; default: no bootloader, the flash in memory)
+    chip     stm32f4: the emulated STM32F405 running the real binaries (latpanel.emu) instead of
+             the firmware core on the host port; needs image (or an existing flash file: the chip's
+             whole 1 MB flash)
+    image    with chip=stm32f4: the flash image for 0x08000000 (latpanel-full.bin)
 
 A bad URL, parameter or layout raises ValueError (what pyserial's callers expect for a malformed
 URL); `port.runner` is the SimRunner, `port.runner.panel` the SimPanel.
@@ -30,7 +34,7 @@ from serial.serialutil import PortNotOpenError, SerialBase, SerialException
 
 from .link import NS, LinkConfig
 
-PARAMS = ("baud", "latency", "ber", "drop", "seed", "speed", "board", "flash")
+PARAMS = ("baud", "latency", "ber", "drop", "seed", "speed", "board", "flash", "chip", "image")
 
 
 def parse_url(url: str) -> tuple[str, dict]:
@@ -55,7 +59,11 @@ def parse_url(url: str) -> tuple[str, dict]:
                 v = int(value)
                 if v < 0:
                     raise ValueError
-            elif key in ("board", "flash"):
+            elif key == "chip":
+                v = value
+                if v != "stm32f4":
+                    raise ValueError
+            elif key in ("board", "flash", "image"):
                 v = value
                 if not v:
                     raise ValueError
@@ -67,7 +75,8 @@ def parse_url(url: str) -> tuple[str, dict]:
                     raise ValueError
         except ValueError:
             what = "a probability in [0, 1]" if key in ("ber", "drop") else \
-                "a file" if key in ("board", "flash") else "a non-negative number"
+                "a file" if key in ("board", "flash", "image") else \
+                "stm32f4 (the one emulated chip)" if key == "chip" else "a non-negative number"
             raise ValueError(f"{url}: {key}={value!r} is not {what}") from None
         settings[key] = v
     return path, settings
@@ -116,10 +125,18 @@ class Serial(SerialBase):
         from .runner import SimRunner
 
         try:
-            if "flash" in settings:
+            panel = None
+            if settings.get("chip") == "stm32f4":
+                from ..emu.panel import EmulatedPanel
+
+                panel = EmulatedPanel(path, settings.get("image"), flash_file=settings.get("flash"))
+            elif "image" in settings:
+                raise UserError("image= is for chip=stm32f4")
+            elif "flash" in settings:
                 check_flash_file(settings["flash"])
             self.runner = SimRunner(path, link_config(settings), board_layout_path=settings.get("board"),
-                                    speed=settings.get("speed", 1.0), tap_sent=True, flash_file=settings.get("flash"))
+                                    speed=settings.get("speed", 1.0), tap_sent=True, flash_file=settings.get("flash"),
+                                    panel=panel)
         except UserError as exc:  # a flash file that cannot be one: a bad parameter
             raise ValueError(str(exc)) from None
         except (OSError, RuntimeError, RuntimeFailure) as exc:  # e.g. the engine library did not build
