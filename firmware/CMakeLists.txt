@@ -71,8 +71,20 @@ foreach(suite crc cobs packet decoder_capacity decoder_long_run decoder_differen
   add_test(NAME units.${suite} COMMAND lp_test_units ${suite})
 endforeach()
 
+# A test whose tool is missing: skipped on a developer's machine, failed on CI (CI=true in the
+# environment, as .ci/run sets it), where every suite must run.
+function(lp_missing_tool_test name tool)
+  if("$ENV{CI}" MATCHES "^(1|true|TRUE|yes)$")
+    add_test(NAME ${name} COMMAND ${CMAKE_COMMAND} -E false)
+    set_tests_properties(${name} PROPERTIES LABELS "missing:${tool}")
+  else()
+    add_test(NAME ${name} COMMAND ${CMAKE_COMMAND} -E echo "${tool} not installed")
+    set_tests_properties(${name} PROPERTIES SKIP_REGULAR_EXPRESSION "not installed")
+  endif()
+endfunction()
+
 # The core must build with every compiler it will meet, with the same strict flags; the ARM
-# build also shows that it needs no host-only header. Skipped (not failed) when not installed.
+# build also shows that it needs no host-only header. Skipped when not installed (failed on CI).
 find_program(LP_CLANG clang)
 find_program(LP_GCC gcc)
 find_program(LP_ARM_GCC arm-none-eabi-gcc)
@@ -93,8 +105,7 @@ foreach(cc IN ITEMS gcc clang arm-none-eabi-gcc)
   if(exe)
     add_test(NAME core.builds.${cc} COMMAND ${exe} ${extra} ${LP_CHECK_FLAGS} WORKING_DIRECTORY ${dir})
   else()
-    add_test(NAME core.builds.${cc} COMMAND ${CMAKE_COMMAND} -E echo "${cc} not installed")
-    set_tests_properties(core.builds.${cc} PROPERTIES SKIP_REGULAR_EXPRESSION "not installed")
+    lp_missing_tool_test(core.builds.${cc} ${cc})
   endif()
 endforeach()
 add_test(NAME core.includes

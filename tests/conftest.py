@@ -14,6 +14,26 @@ def pytest_configure(config):
         config._latpanel_build = os.environ["LATPANEL_TEST_BUILD"]
 
 
+def _on_ci() -> bool:
+    return os.environ.get("CI", "").lower() in ("1", "true", "yes")
+
+
+# A skip for a missing tool ("... not installed", a module that cannot be imported) hides a suite;
+# on a developer's machine that is a choice, on CI (CI=true, what `.ci/run` sets) it is a failure.
+MISSING_TOOL = ("not installed", "could not import")
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    report = outcome.get_result()
+    if report.skipped and _on_ci():
+        reason = str(report.longrepr[2] if isinstance(report.longrepr, tuple) else report.longrepr)
+        if any(phrase in reason for phrase in MISSING_TOOL):
+            report.outcome = "failed"
+            report.longrepr = f"CI=true: a tool the test needs is missing: {reason}"
+
+
 def pytest_unconfigure(config):
     folder = getattr(config, "_latpanel_build", None)
     if folder:

@@ -174,3 +174,27 @@ def test_make_stops_before_compiling_and_the_excess_is_lds(layouts, build_dir):
     model = budget(load_layout(str(layout)), "stm32f4")
     assert model.ram - model.ram_limit == int(overflow.group(1))
     assert model.flash <= model.flash_limit
+
+
+def test_the_port_limits_are_drive_c_s():
+    from latpanel.layout.board_budget import STM32F4_ADDRESS_LINES
+
+    drive = (ROOT / "firmware" / "ports" / "stm32f4" / "drive.c").read_text()
+    mask = int(re.search(r"#define ADDRESS_MASK (0x[0-9A-Fa-f]+)u", drive).group(1), 16)
+    assert mask == (1 << STM32F4_ADDRESS_LINES) - 1 and "PC0..PC7" in drive
+
+
+@pytest.mark.parametrize("options, phrase", [
+    (["--cells", "256", "--modules", "1x1", "--module-size", "160x160", "--channels", "4", "--color-order", "RGBW"],
+     "4 channels per cell, but the STM32F4 port drives 3"),
+    # 16 scan lines (4 address bits) and 64 selected modules (6 select bits): 10 lines, the port has 8
+    (["--cells", "256", "--modules", "8x8", "--module-size", "80x80", "--addressing", "select"],
+     "10 address and select lines (4 + 6), but the STM32F4 port has 8 (PC0..PC7)"),
+])
+def test_layout_check_refuses_what_the_stm32f4_port_cannot_drive(tmp_path, options, phrase):
+    path = tmp_path / "panel.json"
+    r = latpanel("layout", "new", "panel", *options, "-o", str(path))
+    assert r.returncode == 0, r.stderr
+    r = latpanel("layout", "check", str(path), "--board", "stm32f4")
+    assert r.returncode == 2 and phrase in r.stderr and r.stderr.count("\n") == 1, r.stderr
+    assert latpanel("layout", "check", str(path), "--board", "host").returncode == 0  # the host port has no pins

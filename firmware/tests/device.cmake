@@ -69,10 +69,8 @@ foreach(cc IN ITEMS gcc clang arm-none-eabi-gcc)
                      -I${LP_CORE_DIR} -c ${LP_IMAGE_SOURCES} ${LP_BOOT_SOURCES}
              WORKING_DIRECTORY ${bdir})
   else()
-    add_test(NAME device.builds.${cc} COMMAND ${CMAKE_COMMAND} -E echo "${cc} not installed")
-    set_tests_properties(device.builds.${cc} PROPERTIES SKIP_REGULAR_EXPRESSION "not installed")
-    add_test(NAME boot.builds.${cc} COMMAND ${CMAKE_COMMAND} -E echo "${cc} not installed")
-    set_tests_properties(boot.builds.${cc} PROPERTIES SKIP_REGULAR_EXPRESSION "not installed")
+    lp_missing_tool_test(device.builds.${cc} ${cc})
+    lp_missing_tool_test(boot.builds.${cc} ${cc})
   endif()
 endforeach()
 add_test(NAME core.includes.boot

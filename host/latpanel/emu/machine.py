@@ -102,6 +102,10 @@ class Machine:
         self.uc.mem_map(CCM_BASE, CCM_SIZE, UC_PROT_ALL & ~UC_PROT_EXEC)  # CCM: data only (RM0090 2.3.1)
         self.uc.mem_map(SYSMEM_BASE, SYSMEM_SIZE, UC_PROT_READ)
         self.models: list[Peripheral] = []
+        # each model's next_event(), asked again only after something may have changed it: an
+        # access to the model, its events being delivered, a reschedule() or a clock change
+        self._next_at: dict[Peripheral, int | None] = {}
+        self._stale: set[Peripheral] = set()
         self._by_page: dict[int, Peripheral] = {}
         self._irqs: dict[int, Irq] = {}
         self.clocks = None
@@ -135,6 +139,7 @@ class Machine:
                 raise ValueError(f"{model.name} overlaps {self._by_page[page].name}")
             self._by_page[page] = model
         self.models.append(model)
+        self._stale.add(model)
         return model
 
     def attach_core(self, core) -> None:
@@ -155,6 +160,7 @@ class Machine:
     # ---- what models may ask (bus.MachineView)
 
     def reschedule(self) -> None:
+        self._stale.update(self.models)
         self.stop_soon()
 
     def stop_soon(self) -> None:
@@ -263,6 +269,7 @@ class Machine:
         if model is None:
             return 0  # reserved space reads as zero here (silicon: a bus fault for most of it)
         model.advance(self.now_ps)
+        self._stale.add(model)  # a read may clear flags and so move an event
         return model.read(address - model.base, size) & ((1 << (8 * size)) - 1)
 
     def _mmio_write(self, uc, offset: int, size: int, value: int, base: int) -> None:
@@ -273,11 +280,13 @@ class Machine:
             return
         model.advance(self.now_ps)
         model.write(address - model.base, size, value & ((1 << (8 * size)) - 1))
+        self._stale.add(model)
         if model is self.core:
             self.stop_soon()  # enables, pends, priorities: an exception may be due at once
             return
         if self.clocks is not None and model is self.clocks:
             self.set_sysclk(self.clocks.sysclk_hz())  # a clock switch: the next instructions' time
+            self._stale.update(self.models)  # and every clocked model's next event
             self._set_limit()
         t = model.next_event()  # the write may have scheduled something sooner than this slice's end
         if t is not None and t < self._horizon_ps:
@@ -388,6 +397,7 @@ class Machine:
         from the vector table at 0 (MSP from word 0, PC from word 1); RAM keeps its contents."""
         for model in self.models:
             model.reset()
+        self._stale.update(self.models)
         if self.clocks is not None:
             self.set_sysclk(self.clocks.sysclk_hz())  # the reset clock (HSI)
         self._active.clear()
@@ -405,14 +415,21 @@ class Machine:
         uc.reg_write(UC_ARM_REG_PC, self.read32(4) | 1)
 
     def next_event_ps(self) -> int | None:
-        times = [t for t in (m.next_event() for m in self.models) if t is not None]
+        if self._stale:
+            for model in self._stale:
+                self._next_at[model] = model.next_event()
+            self._stale.clear()
+        times = [t for t in self._next_at.values() if t is not None]
         return min(times) if times else None
 
     def _deliver_events(self) -> None:
-        for model in self.models:
-            t = model.next_event()
+        self.next_event_ps()
+        for model, t in list(self._next_at.items()):
             if t is not None and t <= self.now_ps:
                 model.advance(self.now_ps)
+                self._stale.add(model)
+                if model is self.clocks:  # an oscillator became ready: the clock tree may differ
+                    self._stale.update(self.models)
 
     def run_until(self, t_end_ps: int) -> None:
         """Run the firmware until emulated time t_end_ps."""
@@ -474,6 +491,7 @@ class Machine:
             self.flash_changed(offset, size)
         if self.flash_if is None:
             return
+        self._stale.add(self.flash_if)
         for offset, size, value, _ in stores:
             self.flash_if.advance(self.now_ps)
             self.flash_if.program(offset, size, value)

@@ -69,10 +69,11 @@ class Budget:
     ram_limit: int | None
     ram_goal: int | None
     parts: dict = field(default_factory=dict)  # what the layout adds, by buffer (bytes)
+    drive: tuple = ()  # what the board's port cannot drive, one phrase each
 
     def over(self) -> list[str]:
         """The limits the layout exceeds, one phrase each ("138.8 KB RAM, 11072 B more than ...")."""
-        found = []
+        found = list(self.drive)
         if self.flash_limit is not None and self.flash > self.flash_limit:
             found.append(f"{kb(self.flash)} flash, {self.flash - self.flash_limit} B more than the board's "
                          f"{kb(self.flash_limit)} application region")
@@ -96,6 +97,7 @@ class Budget:
     def as_json(self) -> dict:
         return {"board": self.board, "flash": self.flash, "ram": self.ram, "flash_limit": self.flash_limit,
                 "ram_limit": self.ram_limit, "ram_goal": self.ram_goal, "fits": not self.over(),
+                "drive": list(self.drive),
                 "warnings": self.warnings(), "parts": dict(self.parts)}
 
 
@@ -155,6 +157,26 @@ def stm32f4_memory(path: Path = STM32F4_MEMORY_LD) -> dict:
     return {**regions, "STACK_SIZE": _ld_value(stack.group(1))}
 
 
+# firmware/ports/stm32f4/drive.c: one chain (SPI1), address lines then module select bits on
+# PC0..PC7 (ADDRESS_MASK 0xFF), and the colour pipeline's three channels per cell.
+STM32F4_ADDRESS_LINES = 8
+STM32F4_CHANNELS = 3
+
+
+def stm32f4_drive_problems(layout: Layout) -> tuple:
+    """What the STM32F4 port's pins cannot drive, naming the port's limit."""
+    found = []
+    if layout.channels != STM32F4_CHANNELS:
+        found.append(f"{layout.channels} channels per cell, but the STM32F4 port drives {STM32F4_CHANNELS} "
+                     "(R, G, B)")
+    address_bits = max(0, (layout.scan_lines - 1).bit_length())
+    lines = address_bits + (layout.select_bits if layout.addressing == "select" else 0)
+    if lines > STM32F4_ADDRESS_LINES:
+        found.append(f"{lines} address and select lines ({address_bits} + {lines - address_bits}), but the "
+                     f"STM32F4 port has {STM32F4_ADDRESS_LINES} (PC0..PC7)")
+    return tuple(found)
+
+
 def budget(layout: Layout, board: str) -> Budget:
     if board not in BOARDS:
         raise UserError(f"--board: unknown board {board!r} (one of: {', '.join(BOARDS)})")
@@ -167,4 +189,5 @@ def budget(layout: Layout, board: str) -> Budget:
     # plus the NOINIT region whole, as nothing else can use it.
     data_bss = FIXED_RAM_B + sum(v for k, v in parts.items() if k.startswith("ram_"))
     ram = (data_bss + 7) // 8 * 8 + mem["STACK_SIZE"] + mem["NOINIT"]
-    return Budget(board, flash, ram, mem["APP"], mem["RAM"] + mem["NOINIT"], RAM_GOAL, parts)
+    return Budget(board, flash, ram, mem["APP"], mem["RAM"] + mem["NOINIT"], RAM_GOAL, parts,
+                  stm32f4_drive_problems(layout))
