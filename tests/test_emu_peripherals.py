@@ -570,7 +570,8 @@ def test_spi_back_to_back_at_84_mhz_stays_on_the_exact_clock():
     m.wr(spi, SDR, 0xFF, size=1, at=t)
     for k in range(1, 40):                                 # refill as soon as TXE is set
         while not m.rd(spi, SSR) & STXE:
-            m.run_to(spi.next_event())
+            assert spi.next_event() is None  # no interrupt enabled: polling needs no event
+            m.run_to(spi.frame_end())
         m.wr(spi, SDR, k, size=1)
     m.run_to(t + 1 * MS)
     byte_s = Fraction(8 * 4, 84_000_000)                   # 8 bits of 4 PCLK2 cycles

@@ -1,9 +1,12 @@
 /* The machine's instruction counter, as a Unicorn block hook in C: Unicorn calls it at the start of
  * every translated block it runs, a Python hook there would cost a microsecond each time. It adds
  * the block's instruction count (Thumb-2: a halfword whose top five bits are 0b11101, 0b11110 or
- * 0b11111 starts a 32-bit instruction, ARMv7-M A5.1) and stops the run once the count reaches the
- * limit the machine set (the next event). latpanel/emu/machine.py reads and sets the fields
- * through ctypes. */
+ * 0b11111 starts a 32-bit instruction, ARMv7-M A5.1) and stops the run once the count has reached
+ * the limit the machine set (the next event). A stop from this hook keeps the block from running
+ * (Unicorn checks the stop request before the block's code), so a block is counted only when it
+ * is let run: the count is exact, and a block longer than the time left still runs (the slice ends
+ * up to one block late) instead of being refused forever. latpanel/emu/machine.py reads and sets
+ * the fields through ctypes. */
 #include <stdint.h>
 
 typedef struct {
@@ -29,6 +32,10 @@ static uint64_t count(const uint8_t *p, uint32_t size)
 void lp_block_hook(void *uc, uint64_t address, uint32_t size, void *user)
 {
     lp_block_counter *c = user;
+    if (c->instructions >= c->limit) {
+        c->emu_stop(uc);
+        return;
+    }
     uint64_t n;
     if (address >= 0x08000000u && address - 0x08000000u + size <= c->flash_size) {
         n = count(c->flash + (address - 0x08000000u), size);
@@ -41,7 +48,4 @@ void lp_block_hook(void *uc, uint64_t address, uint32_t size, void *user)
     }
     c->instructions += n;
     c->blocks++;
-    if (c->instructions >= c->limit) {
-        c->emu_stop(uc);
-    }
 }

@@ -160,8 +160,13 @@ class Machine:
     # ---- what models may ask (bus.MachineView)
 
     def reschedule(self) -> None:
+        """A model's next event may have moved: asked again, and the run ends early only if it
+        now comes before the current slice's end."""
         self._stale.update(self.models)
-        self.stop_soon()
+        t = self.next_event_ps()
+        if t is not None and t < self._horizon_ps:
+            self._horizon_ps = t
+            self._set_limit()
 
     def stop_soon(self) -> None:
         """End the current run slice at the next block boundary (an interrupt may be due)."""

@@ -87,8 +87,17 @@ class Spi1(Peripheral):
             self._take(end)
         self._update_irq()
 
-    def next_event(self) -> int | None:
+    def frame_end(self) -> int | None:
+        """When the frame being shifted ends (TXE refills, BSY clears), or None."""
         return self._frame[3] if self._frame else None
+
+    def next_event(self) -> int | None:
+        """The end of the frame being shifted, when an interrupt could follow from it. Without one
+        enabled nothing outside sees the frame end until the CPU reads SR or DR, and advance()
+        then catches up (the port polls TXE and BSY): no event, no stop for every byte."""
+        if self._frame is None or not self.cr2 & (CR2_TXEIE | CR2_RXNEIE | CR2_ERRIE):
+            return None
+        return self._frame[3]
 
     def _update_irq(self) -> None:
         sr, cr2 = self._sr(), self.cr2
