@@ -106,6 +106,7 @@ class Machine:
         # access to the model, its events being delivered, a reschedule() or a clock change
         self._next_at: dict[Peripheral, int | None] = {}
         self._stale: set[Peripheral] = set()
+        self._writing: Peripheral | None = None  # the model whose register write is running
         self._by_page: dict[int, Peripheral] = {}
         self._irqs: dict[int, Irq] = {}
         self.clocks = None
@@ -119,6 +120,10 @@ class Machine:
         self._pending_stores: list = []
         self._cpu_fault: str | None = None
         self.exceptions_taken = 0
+        # spin loops on a status register: the last read (address, value, instruction count)
+        self._last_read = (None, None, 0)
+        self._repeats = 0
+        self.spin_skipped_ps = 0  # emulated time jumped over in spin loops
         self._unmask_at: set[int] = set()  # flash offsets of CPSIE i / MSR PRIMASK|BASEPRI
         self._active: list[tuple[int, int]] = []  # (exception number, EXC_RETURN) of active exceptions
         self.uc.mmio_map(PERIPH_BASE, PERIPH_SIZE, self._mmio_read, PERIPH_BASE, self._mmio_write, PERIPH_BASE)
@@ -161,7 +166,11 @@ class Machine:
 
     def reschedule(self) -> None:
         """A model's next event may have moved: asked again, and the run ends early only if it
-        now comes before the current slice's end."""
+        now comes before the current slice's end. From inside a register write, the write's own
+        check does that for the written model (the others' events do not move on its write)."""
+        if self._writing is not None:
+            self._stale.add(self._writing)
+            return
         self._stale.update(self.models)
         t = self.next_event_ps()
         if t is not None and t < self._horizon_ps:
@@ -275,16 +284,49 @@ class Machine:
             return 0  # reserved space reads as zero here (silicon: a bus fault for most of it)
         model.advance(self.now_ps)
         self._stale.add(model)  # a read may clear flags and so move an event
-        return model.read(address - model.base, size) & ((1 << (8 * size)) - 1)
+        value = model.read(address - model.base, size) & ((1 << (8 * size)) - 1)
+        self._spin_check(model, address, value)
+        return value
+
+    SPIN_INSTRUCTIONS = 16  # at most this many instructions between two reads of a spin loop
+
+    def _spin_check(self, model: Peripheral, address: int, value: int) -> None:
+        """A tight loop reading one register that keeps its value (a wait for TXE, BSY, a ready
+        flag) would only burn emulated cycles until the model changes it: after the third such
+        read, time jumps to that change (model.wake_ps(), else its next event), or to the end of
+        the slice when an event elsewhere comes first. The loop's instructions are not counted
+        for the jump (spin_skipped_ps says how much time that was)."""
+        n = self._counter.instructions
+        last_address, last_value, last_n = self._last_read
+        self._last_read = (address, value, n)
+        if address != last_address or value != last_value or n - last_n > self.SPIN_INSTRUCTIONS:
+            self._repeats = 0
+            return
+        self._repeats += 1
+        if self._repeats < 2:
+            return
+        wake = model.wake_ps() if hasattr(model, "wake_ps") else model.next_event()
+        if wake is None or wake <= self.now_ps:
+            return
+        target = min(wake, self._horizon_ps)
+        if target > self.now_ps:
+            self.spin_skipped_ps += target - self.now_ps
+            self.now_ps = target
+            self._set_limit()
 
     def _mmio_write(self, uc, offset: int, size: int, value: int, base: int) -> None:
         self._sync()
+        self._last_read = (None, None, 0)
         address = base + offset
         model = self._model_at(address)
         if model is None:
             return
         model.advance(self.now_ps)
-        model.write(address - model.base, size, value & ((1 << (8 * size)) - 1))
+        self._writing = model
+        try:
+            model.write(address - model.base, size, value & ((1 << (8 * size)) - 1))
+        finally:
+            self._writing = None
         self._stale.add(model)
         if model is self.core:
             self.stop_soon()  # enables, pends, priorities: an exception may be due at once

@@ -84,6 +84,8 @@ class FlashInterface(Peripheral):
     def next_event(self) -> int | None:
         return self._ops[0][0] if self._ops else None
 
+    wake_ps = next_event  # what a CPU polling SR.BSY waits for
+
     def advance(self, now_ps: int) -> None:
         while self._ops and self._ops[0][0] <= now_ps:
             _, kind, offset, size, value = self._ops.pop(0)

@@ -91,6 +91,8 @@ class Spi1(Peripheral):
         """When the frame being shifted ends (TXE refills, BSY clears), or None."""
         return self._frame[3] if self._frame else None
 
+    wake_ps = frame_end  # what a CPU polling SR waits for (latpanel.emu.machine's spin skip)
+
     def next_event(self) -> int | None:
         """The end of the frame being shifted, when an interrupt could follow from it. Without one
         enabled nothing outside sees the frame end until the CPU reads SR or DR, and advance()
