@@ -198,3 +198,31 @@ def test_a_sim_url_runs_the_emulated_chip_and_refuses_a_chip_it_does_not_have(im
         port.close()
     with pytest.raises(ValueError, match="chip"):
         serial.serial_for_url(f"sim://{HEX256}?chip=stm32h7&image={image}")
+
+
+def test_a_main_loop_that_hangs_is_reset_by_the_watchdog_and_the_bootloader_answers(image):
+    """system.c starts the IWDG at the first kick (PR /64, RLR 4095: 4096 * 64 / 32 kHz = 8.19 s,
+    RM0090 19.3); the main loop kicks it. Made to hang (lp_core_poll patched to CPSID I; B .), the
+    chip must reset by itself with IWDGRSTF set (RM0090 7.3.21), and come up answering again."""
+    elf = image.with_name("latpanel.elf")
+    nm = subprocess.run(["arm-none-eabi-nm", str(elf)], capture_output=True, text=True, check=True).stdout
+    poll = int(next(line.split()[0] for line in nm.splitlines() if line.endswith(" lp_core_poll")), 16)
+    panel = EmulatedPanel(HEX256, image)
+    host = Host(panel)
+    host.until(Info, 200 * MS, resend=Hello(host_version=1))
+    machine = panel.chip.machine
+    machine.load_flash(poll - 0x08000000, bytes([0x72, 0xB6, 0xFE, 0xE7]))  # cpsid i; b .
+    hung_at = panel.now_ns
+    iwdg_flag = 1 << 29
+    for _ in range(100):
+        panel.advance(100 * MS)
+        if panel.chip.rcc.read(0x74, 4) & iwdg_flag:  # RCC_CSR.IWDGRSTF
+            break
+    assert panel.chip.rcc.read(0x74, 4) & iwdg_flag, "no watchdog reset within 10 s"
+    reset_after_s = (panel.now_ns - hung_at) / 1e9
+    assert 8.19 - 0.2 <= reset_after_s <= 8.19 + 0.2, reset_after_s
+    # after the reset the bootloader decides again: the patched application no longer matches the
+    # CRC in its record (SPEC section 8), so it is not started, and the bootloader answers
+    host.replies.clear()
+    info = host.until(Info, 200 * MS, resend=Hello(host_version=1))
+    assert panel.in_bootloader and info.flags & 0b10

@@ -48,4 +48,13 @@ void lp_block_hook(void *uc, uint64_t address, uint32_t size, void *user)
     }
     c->instructions += n;
     c->blocks++;
+    /* A branch to itself (B . = 0xE7FE) is a dead loop: nothing changes until an interrupt or a
+     * reset, so its time passes at once, up to the next event, counted as the instructions it
+     * would have run. */
+    if (size == 2u && c->flash_size && address >= 0x08000000u && address - 0x08000000u + 2u <= c->flash_size) {
+        const uint8_t *p = c->flash + (address - 0x08000000u);
+        if (p[0] == 0xFEu && p[1] == 0xE7u && c->instructions < c->limit) {
+            c->instructions = c->limit;
+        }
+    }
 }
