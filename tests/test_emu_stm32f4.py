@@ -226,3 +226,19 @@ def test_a_main_loop_that_hangs_is_reset_by_the_watchdog_and_the_bootloader_answ
     host.replies.clear()
     info = host.until(Info, 200 * MS, resend=Hello(host_version=1))
     assert panel.in_bootloader and info.flags & 0b10
+
+
+def test_the_flash_file_holds_the_chip_s_flash_at_every_moment(image, tmp_path):
+    """Created from the image, and written through on every erase and program: what a killed
+    process leaves is what the chip's flash held, as after a power cut."""
+    flash = tmp_path / "chip.flash"
+    panel = EmulatedPanel(HEX256, image, flash_file=flash)
+    data = image.read_bytes()
+    assert flash.read_bytes()[:len(data)] == data and flash.stat().st_size == 1024 * 1024
+    m = panel.chip.machine
+    m.load_flash(0x60000, b"\x12\x34")  # what an erase or a programmed byte does to the array
+    assert flash.read_bytes()[0x60000:0x60002] == b"\x12\x34"  # before any close
+    panel.close()
+    again = EmulatedPanel(HEX256, None, flash_file=flash)  # an existing file needs no image
+    assert bytes(again.chip.machine.flash_bytes()[0x60000:0x60002]) == b"\x12\x34"
+    again.close()

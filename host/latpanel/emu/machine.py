@@ -113,6 +113,7 @@ class Machine:
         self.core = None           # core_peripherals.CorePeripherals, set by attach_core
         self.flash_if = None       # the FLASH interface model (programs stores into flash)
         self.on_reset = None       # on_reset(kind): the RCC's reset flags
+        self.on_flash_change = None  # on_flash_change(offset, size): e.g. the flash file's write-through
         self._cycle_ps = PS_PER_S // 16_000_000
         self._horizon_ps = 0
         self._stop_requested = False
@@ -191,6 +192,8 @@ class Machine:
         for base in (FLASH_BASE, 0):
             self.uc.ctl_remove_cache(base + offset, base + offset + size)
         self._scan_unmask(offset, size)
+        if self.on_flash_change is not None:
+            self.on_flash_change(offset, size)
 
     def _scan_unmask(self, offset: int, size: int) -> None:
         """A pending exception that PRIMASK or BASEPRI holds back must be taken right after the

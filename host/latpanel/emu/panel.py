@@ -7,7 +7,8 @@ thread (sim.runner), the pty, `sim://`, recordings, snapshots and video (sim.out
 
 The chip's flash holds `image` written at 0x08000000 over an erased chip (what `st-flash write
 latpanel-full.bin 0x08000000` does), or, with `flash_file`, the file's 1 MB (created from the
-image when missing, written back by flush() and close()). USART1 is the link: host bytes go into
+image when missing; every erase and every programmed byte is written through to it at once, so a
+killed process leaves the file as a power cut leaves a chip). USART1 is the link: host bytes go into
 its receiver at the baud rate the firmware programmed, its transmitter's bytes come back. The
 light is the pin board's (latpanel.emu.board.PinBoard): decoded from the drive pins the models
 trace, integrated over emulated time.
@@ -56,6 +57,12 @@ class EmulatedPanel:
         contents = self._flash_contents(image)
         self.chip = Chip(self.layout_path, crystal=crystal)
         self.board = self.chip.pins.board  # the board description (cells, channels, ...)
+        self._flash_fd = None
+        if self.flash_file is not None:
+            self._flash_fd = os.open(self.flash_file, os.O_RDWR | os.O_CREAT, 0o644)
+            view = self.chip.machine.flash_bytes()
+            self.chip.machine.on_flash_change = \
+                lambda offset, size: os.pwrite(self._flash_fd, bytes(view[offset:offset + size]), offset)
         self.chip.machine.load_flash(0, contents)
         self._callbacks: list[Callable[[int, int | None], None]] = []
         self._refreshes = 0
@@ -65,6 +72,11 @@ class EmulatedPanel:
         self.chip.machine.reset()
 
     def _flash_contents(self, image) -> bytes:
+        f = self.flash_file
+        if f is not None and (f.is_dir() or (f.exists() and not f.is_file()) or not f.parent.is_dir()):
+            raise UserError(f"flash file {f}: " + ("is a directory" if f.is_dir() else
+                                                   "not a regular file" if f.exists() else
+                                                   f"no directory {f.parent}"))
         if self.flash_file is not None and self.flash_file.exists():
             data = self.flash_file.read_bytes()
             if len(data) > FLASH_SIZE:
@@ -163,17 +175,12 @@ class EmulatedPanel:
         self._check()
         self.chip.machine.reset()
 
-    def flush(self) -> None:
-        """Write the flash back to the flash file (when there is one)."""
-        if self.flash_file is not None:
-            tmp = self.flash_file.with_name(self.flash_file.name + ".tmp")
-            tmp.write_bytes(bytes(self.chip.machine.flash_bytes()))
-            os.replace(tmp, self.flash_file)
-
     def close(self) -> None:
         if getattr(self, "_closed", True):
             return
-        self.flush()
+        if self._flash_fd is not None:
+            os.close(self._flash_fd)
+            self._flash_fd = None
         self._closed = True
 
     def __enter__(self) -> EmulatedPanel:
