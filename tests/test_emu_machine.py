@@ -15,7 +15,7 @@ import pytest
 pytest.importorskip("unicorn")
 
 from latpanel.emu.core_peripherals import CorePeripherals  # noqa: E402
-from latpanel.emu.machine import Machine, thumb_instructions  # noqa: E402
+from latpanel.emu.machine import Machine  # noqa: E402
 
 HERE = Path(__file__).resolve().parent / "emu"
 FIELDS = ("magic systicks o0 o1 o2 o3 o4 o5 o6 o7 order_n nested_seen sp_restored r4_kept resets done").split()
@@ -64,10 +64,30 @@ def run_until_done(m: Machine, done: int, limit_ms: int = 50) -> dict:
     raise AssertionError(f"the program did not reach done={done}: {results(m)}")
 
 
-def test_thumb_instruction_counting_follows_the_encoding_rule():
-    # movs r0,#1 (16) ; bl (32) ; str.w (32) ; bx lr (16)
-    code = bytes([0x01, 0x20, 0x00, 0xF0, 0x00, 0xF8, 0xC1, 0xF8, 0x00, 0x00, 0x70, 0x47])
-    assert thumb_instructions(code) == 4
+def test_the_block_counter_counts_thumb2_instructions_by_their_encodings(tmp_path, monkeypatch):
+    """tests/emu/count.s: the first block (movs, subs, movw.w, bne: 4), nine more passes of the
+    loop (subs, movw.w, bne: 27), then the block of the register read (mov.w, ldr, b .: 3, counted
+    when the block starts): 34 instructions counted when the read happens, and as many cycles."""
+    if shutil.which("arm-none-eabi-as") is None:
+        pytest.skip("arm-none-eabi-as not installed")
+    obj, binary = tmp_path / "count.o", tmp_path / "count.bin"
+    subprocess.run(["arm-none-eabi-as", "-mcpu=cortex-m4", "-mthumb", str(HERE / "count.s"), "-o", str(obj)], check=True)
+    subprocess.run(["arm-none-eabi-objcopy", "-O", "binary", str(obj), str(binary)], check=True)
+    seen = []
+    real = Machine._mmio_read
+
+    def read(self, uc, offset, size, base):
+        value = real(self, uc, offset, size, base)
+        seen.append((self.instructions, self.now_ps))
+        return value
+
+    monkeypatch.setattr(Machine, "_mmio_read", read)  # before the machine maps its I/O to it
+    m = Machine()
+    m.attach_core(CorePeripherals(m))
+    m.load_flash(0, binary.read_bytes())
+    m.reset()
+    m.run_slice(10 ** 9)
+    assert seen[0] == (34, 34 * CYCLE_PS)
 
 
 def test_preemption_order_primask_and_the_frame_are_as_armv7m_says(program):

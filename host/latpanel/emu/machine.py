@@ -57,16 +57,6 @@ class Fault(Exception):
     the message names the address and the PC."""
 
 
-def thumb_instructions(code: bytes) -> int:
-    """How many Thumb-2 instructions a block's bytes hold: a halfword whose top five bits are
-    0b11101, 0b11110 or 0b11111 starts a 32-bit instruction (ARMv7-M A5.1)."""
-    n, i, end = 0, 0, len(code) - 1
-    while i < end:
-        n += 1
-        i += 4 if (code[i + 1] >> 3) >= 0b11101 else 2
-    return n
-
-
 class _BlockCounter(ctypes.Structure):
     _fields_ = [("instructions", ctypes.c_uint64), ("limit", ctypes.c_uint64), ("flash", ctypes.c_void_p),
                 ("flash_size", ctypes.c_uint64), ("sram", ctypes.c_void_p), ("sram_size", ctypes.c_uint64),

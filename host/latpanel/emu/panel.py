@@ -149,13 +149,9 @@ class EmulatedPanel:
     def on_refresh(self, callback: Callable[[int, int | None], None]) -> Callable[[], None]:
         """callback(refresh_index, None) after each complete refresh of the pin board (the
         firmware's shown frame id is not visible from the pins)."""
-        self._callbacks.append(callback)
+        from ..sim.engine import add_callback
 
-        def remove() -> None:
-            if callback in self._callbacks:
-                self._callbacks.remove(callback)
-
-        return remove
+        return add_callback(self._callbacks, callback)
 
     def stats(self) -> dict:
         self._check()

@@ -45,6 +45,17 @@ FEED_STEP_NS = 100_000
 FLASH_FILE_SIZE = 1008 * 1024
 
 
+def add_callback(callbacks: list, callback) -> Callable[[], None]:
+    """Append callback to the list; returns the function that takes it out again."""
+    callbacks.append(callback)
+
+    def remove() -> None:
+        if callback in callbacks:
+            callbacks.remove(callback)
+
+    return remove
+
+
 def check_flash_file(path: str | os.PathLike) -> None:
     """UserError (one line) unless path can be a flash file: missing (it will be created erased), or
     a regular file of at most FLASH_FILE_SIZE bytes (a shorter one reads as erased past its end)."""
@@ -268,13 +279,7 @@ class SimPanel:
         refresh_index counts from 1; frame_id is the firmware's shown frame id at the refresh's
         start (0xFFFF: a test pattern), None before any frame was shown. Returns a function that
         removes the callback (an extra)."""
-        self._callbacks.append(callback)
-
-        def remove() -> None:
-            if callback in self._callbacks:
-                self._callbacks.remove(callback)
-
-        return remove
+        return add_callback(self._callbacks, callback)
 
     def stats(self) -> dict:
         self._check()
