@@ -106,7 +106,6 @@ class Machine:
         self.on_flash_change = None  # on_flash_change(offset, size): e.g. the flash file's write-through
         self._cycle_ps = PS_PER_S // 16_000_000
         self._horizon_ps = 0
-        self._stop_requested = False
         self._reset_requested = False
         self._pending_stores: list = []
         self._cpu_fault: str | None = None
@@ -170,7 +169,6 @@ class Machine:
 
     def stop_soon(self) -> None:
         """End the current run slice at the next block boundary (an interrupt may be due)."""
-        self._stop_requested = True
         self._horizon_ps = self.now_ps
         self._counter.limit = 0
 
@@ -483,7 +481,6 @@ class Machine:
             self.set_sysclk(self.clocks.sysclk_hz())  # SWS may have followed SW by itself
         nxt = self.next_event_ps()
         self._horizon_ps = min(t_limit_ps, nxt) if nxt is not None else t_limit_ps
-        self._stop_requested = False
         if self._horizon_ps > self.now_ps and not self._stalled():
             self._set_limit()
             pc = self.uc.reg_read(UC_ARM_REG_PC)
@@ -498,8 +495,6 @@ class Machine:
         if self._cpu_fault:
             fault, self._cpu_fault = self._cpu_fault, None
             raise Fault(fault)
-        if self.now_ps < self._horizon_ps and self._horizon_ps == t_limit_ps and self._stalled():
-            self.now_ps = self._horizon_ps
         self._deliver_events()
         if self._reset_requested:
             self.reset()
