@@ -10,7 +10,8 @@ LP_STM32_BAUD (firmware/ports/stm32f4/link.c) / 10 bits per byte (8N1) / the wir
 the session wrote: what the link carries at its baud. Also printed: the panel's STATS over the run
 (crc, framing, NAKs sent), the NAKs the host got, and emulated seconds per wall second (the
 emulator's speed with the scan running; issue 13 asks for a 60-frame quad1024 stream in 10 s of
-wall time, i.e. 0.1 emulated seconds per wall second).
+wall time, i.e. 0.1 emulated seconds per wall second), and per second of this process's CPU time
+(which a machine busy with other work does not halve).
 """
 from __future__ import annotations
 
@@ -49,7 +50,7 @@ def measure(layout: str, build_dir: Path, frames: int) -> dict:
                 reconnect=False, clock=runner_clock)
     s.open()
     try:
-        w0 = time.monotonic()
+        w0, c0 = time.monotonic(), time.process_time()
         acked0 = s.frames_acked
 
         def going(t0: float) -> bool:
@@ -59,6 +60,7 @@ def measure(layout: str, build_dir: Path, frames: int) -> dict:
 
         m = stream_bars(s, lay.cells_total, going, 1.0, f"{layout} on the emulated board")
         m["wall_s"] = time.monotonic() - w0
+        m["cpu_s"] = time.process_time() - c0  # this process's CPU: what a busy machine does not halve
     finally:
         s.close(black=False)
     return m
@@ -84,9 +86,11 @@ def main() -> None:
         records.append(link_record(f"emu_stream_fps_{layout}", m, baud, "frames/emulated s"))
         records.append(record(f"emu_speed_streaming_{layout}", m["seconds"] / m["wall_s"], "emulated s/wall s",
                               "real time", 1.0, m["seconds"] / m["wall_s"]))
+        records.append(record(f"emu_speed_streaming_cpu_{layout}", m["seconds"] / m["cpu_s"], "emulated s/CPU s",
+                              "real time", 1.0, m["seconds"] / m["cpu_s"]))
         p = m["panel"]
         line = (f"{layout}: {m['frames_acked']} frames ACKed in {m['seconds'] * 1e3:.1f} emulated ms "
-                f"({m['wall_s']:.1f} s wall); panel STATS over the run: crc {p['crc']}, framing {p['framing']}, "
+                f"({m['wall_s']:.1f} s wall, {m['cpu_s']:.1f} s CPU); panel STATS over the run: crc {p['crc']}, framing {p['framing']}, "
                 f"NAKs sent {p['naks_sent']}; NAKs the host got: {m['host_naks'] or 'none'}")
         print(json.dumps({"layout": layout, **m}) if args.json else line, file=sys.stderr if args.json else sys.stdout)
     emit(records, args.json)

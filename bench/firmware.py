@@ -17,7 +17,13 @@ fetch the modelled 64-line ART cache misses); instructions are exact.
   refresh; its CPU load (those cycles over the elapsed cycles at 168 MHz), against the 20 % goal.
 - refresh: refreshes per emulated second at the pins, against the firmware's own timing model's
   prediction in the same run (firmware/src/core/lp_scan.c, STATS refresh_hz_x100) and the 400 Hz goal.
-- link: USART1 interrupt (exception 53) cycles per byte received while the stream arrives.
+- link: the receive path's cycles per byte received while the stream arrives: lp_port_link_read
+  (the copy out of the ring DMA2 fills, link.c), the decoder lp_device_rx (COBS, CRC, the frame
+  buffers; without the lp_display_submit a PRESENT makes it call, counted under conversion), both
+  inclusive in thread mode, and the USART1 interrupt (exception 53, which only
+  QEMU's build takes: on the chip the DMA receives); against the instructions of the same code,
+  and against the cycles between two bytes at the link's baud (the ratio is the CPU share at full
+  link rate).
 - flash / ram: the size line of the stm32f4 build, against the 48 KB / 64 KB goals.
 With --zero-wait-states the flash has none whatever FLASH_ACR says: the difference is what they cost.
 Every figure is a count in emulated time: the host's load does not change it. Progress on stderr.
@@ -33,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 from benchlib import emit, record
+from qemu_stream import firmware_baud
 
 ROOT = Path(__file__).resolve().parent.parent
 BUILD = ROOT / "build" / "bench-firmware"
@@ -114,6 +121,7 @@ def measure(name: str, layout: Path, frames: int, scan_refreshes: int) -> tuple[
     m = panel.chip.machine
     prof = Profiler(m, out / "latpanel.elf")
     submit = prof.function("lp_display_submit")
+    link_read, device_rx = prof.function("lp_port_link_read"), prof.function("lp_device_rx")
     try:
         convert = prof.function("convert")  # static: the compiler may inline it (then only submit is measured)
     except ValueError:
@@ -159,6 +167,7 @@ def measure(name: str, layout: Path, frames: int, scan_refreshes: int) -> tuple[
         messages += frame_packets(f + 1, cells, PixelFormat.RGB888, info.max_payload)
     no_calls = CallTotals(0, 0, 0)
     before_counts, before_submit = counts(m), submit.totals()
+    before_rx = (link_read.totals(), device_rx.totals())
     before_convert = convert.totals() if convert else no_calls
     host.send(*messages)
     offered = panel.chip.link_backlog()  # bytes on their way to USART1, paced at its baud rate
@@ -173,8 +182,12 @@ def measure(name: str, layout: Path, frames: int, scan_refreshes: int) -> tuple[
     streamed = counts(m) - before_counts
     conv = (convert.totals() if convert else no_calls) - before_convert
     sub = submit.totals() - before_submit
-    rx_cycles = streamed.cycles_in(USART1_EXCEPTION)
-    rx_instr = streamed.instructions_in(USART1_EXCEPTION)
+    read, decode = link_read.totals() - before_rx[0], device_rx.totals() - before_rx[1]
+    # a PRESENT is handled inside lp_device_rx: its lp_display_submit (the conversion) is not the link's
+    decode = CallTotals(decode.calls, decode.instructions - sub.instructions, decode.cycles - sub.cycles)
+    rx_cycles = streamed.cycles_in(USART1_EXCEPTION) + read.cycles + decode.cycles
+    rx_instr = streamed.instructions_in(USART1_EXCEPTION) + read.instructions + decode.instructions
+    rx_irq_share = streamed.cycles_in(USART1_EXCEPTION) / max(1, rx_cycles)
     wall = time.perf_counter() - t_wall
     progress(f"{name}: done in {wall:.0f} s wall, {panel.now_ns / 1e6:.0f} ms emulated, "
              f"{m.instructions / 1e6:.1f} M instructions; {received} bytes received, "
@@ -205,9 +218,16 @@ def measure(name: str, layout: Path, frames: int, scan_refreshes: int) -> tuple[
     recs.append(record(f"refresh {tag}: at the pins, emulated time", refresh_hz, "Hz", "goal (quad1024)",
                        GOALS["refresh_hz"], refresh_hz / GOALS["refresh_hz"]))
     if received:
-        recs.append(record(f"link {name}: USART1 interrupt, cycles per received byte", rx_cycles / received,
-                           "cycles", "instructions per received byte", rx_instr / received,
-                           rx_cycles / max(1, rx_instr)))
+        per_byte = rx_cycles / received
+        progress(f"{name}: receive path {per_byte:.1f} cycles per byte ({100 * rx_irq_share:.0f} % in the USART1 "
+                 f"interrupt), ring read {read.cycles / received:.1f}, decoder {decode.cycles / received:.1f}")
+        recs.append(record(f"link {name}: receive path (ring read + decoder + USART1 interrupt), cycles per byte",
+                           per_byte, "cycles", "instructions per received byte", rx_instr / received,
+                           per_byte / max(1e-9, rx_instr / received)))
+        between = SYSCLK_HZ / (firmware_baud() / 10)  # 8N1: 10 bits a byte
+        recs.append(record(f"link {name}: receive path, cycles per byte", per_byte, "cycles",
+                           "cycles between two bytes at the link's baud (ratio: the CPU share at full rate)",
+                           between, per_byte / between))
     recs.append(record(f"flash stm32f4-{name}", flash, "B", "goal 48 KB", 48 * 1024, flash / (48 * 1024)))
     recs.append(record(f"ram stm32f4-{name}", ram, "B", "goal 64 KB", 64 * 1024, ram / (64 * 1024)))
     return recs, wall

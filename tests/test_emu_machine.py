@@ -1,7 +1,7 @@
 """The emulated Cortex-M4 (latpanel.emu.machine) on a small program of its own (tests/emu/core_test.c,
 built here with arm-none-eabi-gcc): exception entry and return as ARMv7-M B1.5 specifies them,
-preemption by priority, PRIMASK holding an interrupt back until the CPSIE, SysTick's period, and
-SYSRESETREQ restarting from the vector table with RAM kept. Expected values are the architecture's,
+preemption by priority, PRIMASK holding an interrupt back until the CPSIE, SysTick's period, WFI
+sleeping until an interrupt (with PRIMASK set too), and SYSRESETREQ restarting from the vector table with RAM kept. Expected values are the architecture's,
 worked out by hand in each test."""
 from __future__ import annotations
 
@@ -18,7 +18,8 @@ from latpanel.emu.core_peripherals import CorePeripherals  # noqa: E402
 from latpanel.emu.machine import Machine  # noqa: E402
 
 HERE = Path(__file__).resolve().parent / "emu"
-FIELDS = ("magic systicks o0 o1 o2 o3 o4 o5 o6 o7 order_n nested_seen sp_restored r4_kept resets done").split()
+FIELDS = ("magic systicks o0 o1 o2 o3 o4 o5 o6 o7 order_n nested_seen sp_restored r4_kept resets done "
+          "wfi_woke_masked wfi_taken_at_cpsie wfi_wakes").split()
 CYCLE_PS = 10 ** 12 // 16_000_000  # no RCC model here: the machine runs at HSI's 16 MHz
 
 
@@ -36,7 +37,7 @@ def program(tmp_path_factory) -> bytes:
 
 
 def results(machine) -> dict:
-    return dict(zip(FIELDS, struct.unpack("<16I", machine.uc.mem_read(0x20000000, 64))))
+    return dict(zip(FIELDS, struct.unpack(f"<{len(FIELDS)}I", machine.uc.mem_read(0x20000000, 4 * len(FIELDS)))))
 
 
 def boot(program: bytes, monkeypatch=None, entries=None) -> Machine:
@@ -106,14 +107,25 @@ def test_systick_interrupts_come_every_reload_plus_one_cycles(program, monkeypat
     entries: list = []
     m = boot(program, monkeypatch, entries)
     r = run_until_done(m, done=1)
-    assert r["systicks"] == 5
+    assert r["systicks"] == 5 + 6  # the count loop's 5, then the six WFIs' wakes
     ticks = [t for number, t in entries if number == 15]
-    assert len(ticks) == 5
+    assert len(ticks) == 11
     period = 1000 * CYCLE_PS  # RVR = 999: RVR + 1 cycles (B3.3.1)
     for a, b in zip(ticks, ticks[1:]):
         # taken at the first block boundary after the count reaches 0: the polling loop is a few
         # instructions, the handler's entry and return a couple of dozen cycles
         assert period - 40 * CYCLE_PS <= b - a <= period + 40 * CYCLE_PS, (b - a) / CYCLE_PS
+
+
+def test_wfi_sleeps_until_an_interrupt_wakes_it_even_with_primask_set(program):
+    m = boot(program)
+    r = run_until_done(m, done=1)
+    # B1.5.19: the SysTick that comes while PRIMASK is set ends the WFI, its handler waits for CPSIE
+    assert r["wfi_woke_masked"] == 1 and r["wfi_taken_at_cpsie"] == 1
+    assert r["wfi_wakes"] == 6
+    # asleep, no instruction runs and time jumps: each of the six WFIs sleeps from a few cycles
+    # after a SysTick (the handler's return, the loop) to the next one, RVR + 1 = 1000 cycles apart
+    assert 6 * 900 * CYCLE_PS <= m.sleep_ps <= 6 * 1000 * CYCLE_PS, m.sleep_ps / CYCLE_PS
 
 
 def test_sysresetreq_restarts_from_the_vector_table_and_keeps_ram(program):

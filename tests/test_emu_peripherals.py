@@ -47,6 +47,10 @@ class FakeMachine:
     def reschedule(self, model=None) -> None:
         pass
 
+    def write_memory(self, address: int, data: bytes) -> None:
+        assert 0x2000_0000 <= address and address + len(data) <= 0x2002_0000
+        self.sram[address - 0x2000_0000:address - 0x2000_0000 + len(data)] = data
+
     def read_memory(self, address: int, size: int) -> bytes:
         if 0x2000_0000 <= address < 0x2002_0000:
             return bytes(self.sram[address - 0x2000_0000:address - 0x2000_0000 + size])
@@ -66,10 +70,11 @@ class FakeMachine:
         return model
 
     def run_to(self, t: int) -> None:
-        """Emulated time moves on to t; every model is advanced at each of its own events."""
+        """Emulated time moves on to t; every model is advanced at each of its own changes
+        (next_change: events and the changes only a pin or a register shows, bus.py)."""
         assert t >= self.now_ps
         while True:
-            due = [e for e in (m.next_event() for m in self.models) if e is not None and e <= t]
+            due = [e for e in (m.next_change() for m in self.models) if e is not None and e <= t]
             if not due:
                 break
             assert min(due) >= self.now_ps
@@ -675,6 +680,68 @@ def test_dma_from_the_ccm_is_a_transfer_error():
     assert m.rd(dma, LISR) == TEIF3 and not m.rd(dma, S3CR) & EN
     m.run_to(100 * US)
     assert m.shifts == []
+
+
+# ---------------------------------------------------------------- DMA2 from USART1
+
+# stream 2 at 0x10 + 2 * 0x18 (10.5): CR, NDTR, PAR, M0AR; its flags from bit 16 of LISR (10.5.1)
+S2CR, S2NDTR, S2PAR, S2M0AR = 0x40, 0x44, 0x48, 0x4C
+P2M_BYTES = (4 << 25) | (1 << 10)                # channel 4 (USART1_RX, table 43), MINC, DIR = 00
+CIRC = 1 << 8
+TEIF2, HTIF2, TCIF2 = 1 << 19, 1 << 20, 1 << 21
+UCR3, DMAR = 0x14, 1 << 6
+
+
+def usart_with_dma(items: int = 4, at: int = 0x2000_0200):
+    m, u, sent, t = usart_board()
+    spi = m.add(Spi1(m))
+    dma = m.add(Dma2(m, spi, u))
+    m.wr(u, UBRR, 42)                                      # 2 Mbaud from 84 MHz: 5 us a byte (8N1)
+    m.wr(u, UCR3, DMAR)
+    m.wr(u, UCR1, UE | RE, at=t)
+    m.wr(dma, S2PAR, 0x4001_1004)                          # USART1_DR
+    m.wr(dma, S2M0AR, at)
+    m.wr(dma, S2NDTR, items)
+    return m, u, dma, t
+
+
+def test_usart_bytes_go_by_dma_into_a_circular_ring_with_no_overrun():
+    m, u, dma, t = usart_with_dma()
+    m.wr(dma, S2CR, P2M_BYTES | CIRC | EN, at=t)
+    t0 = t + 10 * US
+    m.run_to(t0)
+    u.offer(bytes([0x10, 0x20, 0x30, 0x40, 0x50, 0x60]))  # arriving at t0 + 5, 10, ... 30 us
+    assert m.rd(dma, S2NDTR, at=t0 + 5 * US - 1) == 4 and m.sram[0x200] == 0
+    assert m.rd(dma, S2NDTR, at=t0 + 5 * US) == 3 and m.sram[0x200] == 0x10
+    assert m.rd(dma, S2NDTR, at=t0 + 10 * US) == 2 and m.rd(dma, LISR) == HTIF2  # half of 4 items
+    # the fourth byte: TCIF, and circular mode reloads NDTR and goes on from M0AR (10.3.9)
+    assert m.rd(dma, S2NDTR, at=t0 + 20 * US) == 4 and m.rd(dma, LISR) == HTIF2 | TCIF2
+    assert bytes(m.sram[0x200:0x204]) == bytes([0x10, 0x20, 0x30, 0x40])
+    assert m.rd(dma, S2NDTR, at=t0 + 30 * US) == 2
+    assert bytes(m.sram[0x200:0x204]) == bytes([0x50, 0x60, 0x30, 0x40])
+    # the DMA read DR for every byte: the CPU never did, and no overrun, no RXNE left behind
+    assert not m.rd(u, USR) & (RXNE | ORE) and u.rx_lost == 0
+    assert not m.irq_log                                   # no interrupt enabled, none raised
+
+
+def test_usart_dma_without_circular_mode_stops_after_its_items():
+    m, u, dma, t = usart_with_dma(items=2)
+    m.wr(dma, S2CR, P2M_BYTES | EN, at=t)
+    m.run_to(t + 1 * US)
+    u.offer(bytes([0xA1, 0xA2, 0xA3, 0xA4]))
+    m.run_to(t + 11 * US)                                  # two bytes: TCIF, EN cleared (10.3.17)
+    assert m.rd(dma, S2NDTR) == 0 and not m.rd(dma, S2CR) & EN and m.rd(dma, LISR) & TCIF2
+    assert bytes(m.sram[0x200:0x203]) == bytes([0xA1, 0xA2, 0x00])
+    # nobody takes the next bytes: RXNE for the third, ORE for the fourth (30.3.3)
+    assert m.rd(u, USR, at=t + 21 * US) & (RXNE | ORE) == RXNE | ORE and m.rd(u, UDR) == 0xA3
+
+
+def test_usart_dma_into_the_ccm_is_a_transfer_error():
+    m, u, dma, t = usart_with_dma(at=0x1000_0000)          # CCM: no DMA path to it (RM0090 2.3.1)
+    m.wr(dma, S2CR, P2M_BYTES | CIRC | EN, at=t)
+    assert m.rd(dma, LISR) == TEIF2 and not m.rd(dma, S2CR) & EN
+    u.offer(b"\x01")
+    assert m.rd(u, USR, at=t + 10 * US) & RXNE             # the byte stays in the USART
 
 
 def test_dma_set_up_for_what_is_not_modelled_stops_with_a_fault():

@@ -1,5 +1,5 @@
 /* A tiny Cortex-M4 program for the machine's tests (tests/test_emu_machine.py): exercises exception
- * entry and return, preemption by priority, tail-chaining, PRIMASK, SysTick, SYSRESETREQ. Results
+ * entry and return, preemption by priority, tail-chaining, PRIMASK, SysTick, WFI, SYSRESETREQ. Results
  * go to fixed RAM words the test reads. Built with arm-none-eabi-gcc at test time. */
 #include <stdint.h>
 
@@ -18,6 +18,7 @@
 /* results, at the start of RAM (the test reads them) */
 struct results {
     uint32_t magic, systicks, order[8], order_n, nested_seen, sp_restored, r4_kept, resets, done;
+    uint32_t wfi_woke_masked, wfi_taken_at_cpsie, wfi_wakes;
 };
 #define RESULTS ((volatile struct results *)0x20000000u)
 
@@ -86,6 +87,7 @@ void reset_handler(void)
     r->nested_seen = 0;
     r->resets = 0;
     r->done = 0;
+    r->wfi_woke_masked = r->wfi_taken_at_cpsie = r->wfi_wakes = 0;
     SCB_VTOR = 0x08000000u;
 
     /* preemption: IRQ0 priority 0xC0, IRQ1 priority 0x40 */
@@ -118,6 +120,20 @@ void reset_handler(void)
     SYST_CSR = 7u; /* processor clock, interrupt, enable */
     while (r->systicks < 5u) {
     }
+
+    /* WFI: sleeps until the next SysTick. With PRIMASK set the pending SysTick still wakes it
+     * (B1.5.19), but its handler runs only at the CPSIE. Then five plain WFIs, five wakes. */
+    uint32_t before = r->systicks;
+    __asm__ volatile("cpsid i");
+    __asm__ volatile("dsb\n wfi" ::: "memory");
+    r->wfi_woke_masked = r->systicks == before;
+    __asm__ volatile("cpsie i");
+    __asm__ volatile("dsb\n isb");
+    r->wfi_taken_at_cpsie = r->systicks == before + 1u;
+    for (unsigned k = 0; k < 5u; k++) {
+        __asm__ volatile("wfi" ::: "memory");
+    }
+    r->wfi_wakes = r->systicks - before;
     SYST_CSR = 0;
     r->done = 1;
     SCB_AIRCR = 0x05FA0000u | (1u << 2);

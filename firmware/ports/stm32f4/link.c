@@ -1,6 +1,15 @@
 /* The link to the host: USART1 on PA9 (TX) / PA10 (RX), AF7, 8N1 at LP_STM32_BAUD. Reception
- * fills a ring buffer from the receive interrupt; transmission is polled. Shared by the bootloader
- * and the application. */
+ * fills a ring buffer, by DMA on the chip (by the receive interrupt under QEMU); transmission is
+ * polled. Shared by the bootloader and the application.
+ *
+ * Why DMA: at 2 Mbaud a byte comes every 5 us, 200 000 a second. Taken by an interrupt each, that
+ * was about 10 % of the CPU (bench/firmware.py measured 88 cycles per byte), and a byte was lost
+ * whenever something held the interrupt off for two byte times. DMA2 stream 2 channel 4
+ * (USART1_RX, RM0090 10.3.3 table 43) in circular mode (10.3.9) copies each byte into the ring as
+ * it arrives, and the ring's write position is LP_STM32_RX_RING - NDTR. A reader that lets the
+ * DMA lap it (the main loop more than 20 ms behind the link) finds older bytes overwritten: the
+ * decoder then sees CRC or framing errors, which STATS counts (lp_port.h: nothing lost silently).
+ * QEMU 7.2's netduinoplus2 has no DMA controller: there the receive interrupt fills the ring. */
 #include "lp_port.h"
 #include "stm32f4_port.h"
 #include "stm32f4_regs.h"
@@ -11,8 +20,8 @@
 #ifndef LP_STM32_RX_RING
 #define LP_STM32_RX_RING 4096u /* bytes, a power of two: 20 ms at 2 Mbaud */
 #endif
-#if (LP_STM32_RX_RING & (LP_STM32_RX_RING - 1u)) != 0
-#error "LP_STM32_RX_RING must be a power of two"
+#if (LP_STM32_RX_RING & (LP_STM32_RX_RING - 1u)) != 0 || LP_STM32_RX_RING > 65535u
+#error "LP_STM32_RX_RING must be a power of two that NDTR holds (at most 65535)"
 #endif
 
 /* above the scan timer (drive.c): the receive ring must never miss a byte behind a scan step
@@ -21,9 +30,31 @@
 
 volatile lp_stm32_link_counters lp_stm32_link;
 
-static uint8_t rx_ring[LP_STM32_RX_RING];
-static volatile uint32_t rx_head; /* written by the ISR only */
+#define RX_STREAM (&DMA2->S[2])
+#define RX_CHANNEL 4u
+#define RX_CONFIG (((uint32_t)RX_CHANNEL << DMA_SxCR_CHSEL_SHIFT) | DMA_SxCR_PL_HIGH | DMA_SxCR_MINC | \
+                   DMA_SxCR_CIRC) /* DIR = 00: peripheral to memory; byte items */
+
+static uint8_t rx_ring[LP_STM32_RX_RING]; /* in SRAM: DMA cannot reach the CCM (RM0090 2.3.1) */
+static bool rx_by_dma;
+static volatile uint32_t rx_head; /* the interrupt's write position (no DMA) */
 static volatile uint32_t rx_tail; /* written by lp_port_link_read only */
+
+/* Where the next received byte goes. */
+static uint32_t rx_write_position(void)
+{
+    if (rx_by_dma) {
+        /* NDTR counts LP_STM32_RX_RING .. 1 and reloads after the last byte (10.3.9) */
+        return (LP_STM32_RX_RING - RX_STREAM->NDTR) & (LP_STM32_RX_RING - 1u);
+    }
+    return rx_head;
+}
+
+/* The ring was full: USART1's interrupt is off in the NVIC and the byte waits in DR until
+ * lp_port_link_read has made room. Set by the interrupt, cleared by lp_port_link_read, never both
+ * at once: the interrupt cannot run while it is set. */
+static volatile bool rx_held;
+#define USART1_NVIC_BIT (1u << (IRQ_USART1 & 31u))
 
 void lp_stm32_usart1_irq(void)
 {
@@ -33,6 +64,18 @@ void lp_stm32_usart1_irq(void)
         if (!(sr & (USART_SR_RXNE | USART_SR_ORE))) {
             break;
         }
+        const uint32_t head = rx_head, next = (head + 1u) & (LP_STM32_RX_RING - 1u);
+        if (next == rx_tail) {
+            /* Full: the byte stays in DR instead of being dropped. QEMU's USART offers the next
+             * byte only once DR is read, so the host's bytes wait in its pty and none is lost. The
+             * host may have two frames in flight, more than the ring on a large layout, and under
+             * TCG the main loop at times falls that far behind: dropping then cost CRC and framing
+             * errors. Off in the NVIC, not by RXNEIE: QEMU 7.2 keeps the line up while RXNE is set. */
+            NVIC_ICER[IRQ_USART1 >> 5] = USART1_NVIC_BIT;
+            rx_held = true;
+            lp_stm32_link.rx_held++;
+            return;
+        }
         uint8_t byte = (uint8_t)USART1->DR; /* SR then DR read also clears ORE, FE, NF */
         if (sr & USART_SR_ORE) {
             lp_stm32_link.rx_overruns++;
@@ -40,14 +83,9 @@ void lp_stm32_usart1_irq(void)
         if (sr & (USART_SR_FE | USART_SR_NF)) {
             lp_stm32_link.rx_errors++;
         }
-        uint32_t head = rx_head, next = (head + 1u) & (LP_STM32_RX_RING - 1u);
-        if (next == rx_tail) {
-            lp_stm32_link.rx_dropped++;
-        } else {
-            rx_ring[head] = byte;
-            rx_head = next;
-            lp_stm32_link.rx_bytes++;
-        }
+        rx_ring[head] = byte;
+        rx_head = next;
+        lp_stm32_link.rx_bytes++;
     }
 }
 
@@ -55,13 +93,25 @@ size_t lp_port_link_read(uint8_t *buf, size_t max)
 {
     size_t n = 0;
     uint32_t tail = rx_tail;
-    const uint32_t head = rx_head;
+    const uint32_t head = rx_write_position();
     while (n < max && tail != head) {
         buf[n++] = rx_ring[tail];
         tail = (tail + 1u) & (LP_STM32_RX_RING - 1u);
     }
     rx_tail = tail;
+    if (rx_held && n != 0u) {
+        rx_held = false;
+        NVIC_ISER[IRQ_USART1 >> 5] = USART1_NVIC_BIT; /* still pending: the held byte comes now */
+    }
+    if (rx_by_dma) {
+        lp_stm32_link.rx_bytes += n; /* the interrupt counts its own */
+    }
     return n;
+}
+
+bool lp_stm32_link_rx_pending(void)
+{
+    return rx_write_position() != rx_tail;
 }
 
 size_t lp_port_link_write(const uint8_t *buf, size_t len)
@@ -105,7 +155,8 @@ void lp_stm32_link_init(void)
     gpio_mode(GPIOA, 10, GPIO_AF, 7);
     GPIOA->PUPDR = (GPIOA->PUPDR & ~(3u << 20)) | (1u << 20); /* RX pull-up: idle high unplugged */
     const uint32_t pclk = lp_stm32_clock.pclk2_hz, baud = LP_STM32_BAUD;
-    uint32_t cr1 = USART_CR1_UE | USART_CR1_TE | USART_CR1_RE | USART_CR1_RXNEIE;
+    rx_by_dma = !lp_stm32_emulated();
+    uint32_t cr1 = USART_CR1_UE | USART_CR1_TE | USART_CR1_RE | (rx_by_dma ? 0u : USART_CR1_RXNEIE);
     if (pclk / 16u >= baud) {
         USART1->BRR = (pclk + baud / 2u) / baud; /* 16x oversampling: BRR = USARTDIV * 16 */
     } else {
@@ -115,6 +166,23 @@ void lp_stm32_link_init(void)
     }
     USART1->CR2 = 0;
     USART1->CR3 = 0;
+    rx_tail = rx_head = 0;
+    if (rx_by_dma) {
+        RCC->AHB1ENR |= RCC_AHB1ENR_DMA2;
+        (void)RCC->AHB1ENR; /* the clock is on two cycles after the write (errata 2.1.13) */
+        RX_STREAM->CR = 0;
+        for (unsigned passes = 0; passes < 100000u && (RX_STREAM->CR & DMA_SxCR_EN); passes++) {
+        } /* 10.3.17: reconfigure only once EN reads 0 */
+        DMA2->LIFCR = DMA_LIFCR_ALL2; /* 10.5.5: the stream's flags clear before EN is set */
+        RX_STREAM->PAR = (uint32_t)(uintptr_t)&USART1->DR;
+        RX_STREAM->M0AR = (uint32_t)(uintptr_t)rx_ring;
+        RX_STREAM->NDTR = LP_STM32_RX_RING;
+        RX_STREAM->FCR = 0; /* direct mode */
+        RX_STREAM->CR = RX_CONFIG | DMA_SxCR_EN;
+        USART1->CR3 = USART_CR3_DMAR; /* each received byte requests the stream (30.6.6) */
+    }
     USART1->CR1 = cr1;
-    nvic_enable(IRQ_USART1, PRIO_USART1);
+    if (!rx_by_dma) {
+        nvic_enable(IRQ_USART1, PRIO_USART1);
+    }
 }

@@ -1,8 +1,27 @@
 /* The STM32F405/407 application: clock, timebase, panel drive, link, the portable core, then its
  * poll loop forever. The scan runs from the slot timer's interrupt (drive.c), the receive ring
- * from USART1's (link.c). */
+ * from USART1's (link.c); between interrupts with nothing to do the core sleeps. */
 #include "lp_core.h"
 #include "stm32f4_port.h"
+
+/* Sleeps until the next interrupt when the poll left nothing to do: everything a poll starts it
+ * finishes, except received bytes beyond its per-poll share (still in the ring, so no sleep), and
+ * what an interrupt brings (the scan taking a converted frame; a byte under QEMU) ends the sleep.
+ * The scan's slot interrupt comes at least once a slot, for as long as the application runs
+ * (drive.c keeps it going with dark idle steps): bytes the DMA puts in the ring meanwhile, and the
+ * poll's timed work (blank timeout, the walk pattern, the watchdog kick), are at most one slot
+ * late. Interrupts are masked across the check, so one that comes after it still wakes the WFI: a
+ * pending interrupt ends WFI even with PRIMASK set (ARMv7-M ARM B1.5.19), and is taken at the
+ * cpsie. Why sleep at all: the busy poll read TIM2 and kicked the IWDG about 500 times per
+ * millisecond for nothing, bus traffic and power. */
+static void idle(void)
+{
+    __asm__ volatile("cpsid i" ::: "memory");
+    if (!lp_stm32_link_rx_pending()) {
+        __asm__ volatile("dsb\n wfi" ::: "memory");
+    }
+    __asm__ volatile("cpsie i" ::: "memory");
+}
 
 int main(void)
 {
@@ -14,5 +33,6 @@ int main(void)
     lp_stm32_scan_start();
     for (;;) {
         lp_core_poll();
+        idle();
     }
 }

@@ -39,14 +39,16 @@ void lp_stm32_micros_init(void);
 
 /* ---- link.c: USART1 (after the clock and the timebase) ---- */
 void lp_stm32_link_init(void);
+/* Received bytes wait in the ring (main.c sleeps only when none do). */
+bool lp_stm32_link_rx_pending(void);
 /* Waits (bounded) until the last queued byte has left the wire, before a reset cuts it off. */
 void lp_stm32_link_drain(void);
 
 /* Link counters: nothing is dropped silently; readable with a debugger. */
 typedef struct {
     uint32_t rx_bytes;     /* bytes received into the ring */
-    uint32_t rx_dropped;   /* bytes dropped because the ring was full */
-    uint32_t rx_overruns;  /* USART overruns (a byte lost in the hardware, ISR too late) */
+    uint32_t rx_held;      /* times the ring was full: the byte waited in DR (receive interrupt only) */
+    uint32_t rx_overruns;  /* USART overruns (a byte lost in the hardware, ISR too late; interrupt only) */
     uint32_t rx_errors;    /* framing or noise errors on received bytes */
     uint32_t tx_timeouts;  /* writes abandoned because TXE never came */
 } lp_stm32_link_counters;

@@ -90,6 +90,7 @@ typedef struct {
 #define USART_CR1_RXNEIE (1u << 5)
 #define USART_CR1_UE (1u << 13)
 #define USART_CR1_OVER8 (1u << 15)
+#define USART_CR3_DMAR (1u << 6)
 
 typedef struct {
     REG CR1, CR2, SR, DR, CRCPR, RXCRCR, TXCRCR, I2SCFGR, I2SPR;
@@ -117,11 +118,14 @@ typedef struct {
 #define DMA2 ((dma_regs *)0x40026400u)
 #define DMA_SxCR_EN (1u << 0)
 #define DMA_SxCR_DIR_M2P (1u << 6)
+#define DMA_SxCR_CIRC (1u << 8)
 #define DMA_SxCR_MINC (1u << 10)
 #define DMA_SxCR_PL_HIGH (2u << 16)
 #define DMA_SxCR_CHSEL_SHIFT 25
 /* LIFCR: stream 3's flags from bit 22 (FEIF 22, DMEIF 24, TEIF 25, HTIF 26, TCIF 27) */
 #define DMA_LIFCR_ALL3 (0x3Du << 22)
+/* LIFCR: stream 2's from bit 16 (FEIF 16, DMEIF 18, TEIF 19, HTIF 20, TCIF 21) */
+#define DMA_LIFCR_ALL2 (0x3Du << 16)
 
 typedef struct {
     REG CR1, CR2, SMCR, DIER, SR, EGR, CCMR1, CCMR2, CCER, CNT, PSC, ARR, RCR, CCR1, CCR2, CCR3, CCR4;

@@ -4,10 +4,19 @@ A model owns one register block (base, size). The machine calls `read`/`write` f
 by the CPU (offset from base, size 1, 2 or 4 bytes; registers are 32-bit words, and a byte or
 half-word access reads or writes the addressed lanes of the word, RM0090 2.2: "byte (8-bit),
 half-word (16-bit) and word (32-bit) accesses"), always after `advance(now)` has brought the
-model's state up to the access's time. A model that changes by itself at a later time (a timer
-update, a received byte, a flag that sets after a delay) says when through `next_event()`; the
-machine calls `advance(t)` when emulated time reaches it, or earlier before an access. Models
-never look at the host's clock.
+model's state up to the access's time. A model that changes by itself at a later time says when,
+in two ways:
+
+    next_event()   a change the CPU must not run past: an interrupt line may rise, a reset, a
+                   clock switch. The machine ends its run there and calls advance(t).
+    next_change()  any change at all, also one only a pin or the pin trace shows (a timer's
+                   compare on OE, the end of a DMA burst's bits), at or before next_event();
+                   default next_event(). The machine calls advance(t) for it, in time order
+                   across the models, before the CPU's next bus access after t and at the end of
+                   the run, without stopping the CPU: what the CPU can see of such a change is a
+                   register, which the model computes for the access's time anyway.
+
+Models never look at the host's clock.
 
 Interrupt lines are level signals (RM0090 10.1: the peripherals' requests stay asserted while
 their flag and enable are set): a model sets its line with `irq.set(level)` whenever the level
@@ -58,6 +67,7 @@ class MachineView(Protocol):
     def reschedule(self, model=None) -> None: ...  # a model's (default: the caller's) next_event() changed
     def flash_bytes(self) -> bytearray: ...      # the 1 MB flash array (FLASH interface model)
     def read_memory(self, address: int, size: int) -> bytes: ...  # as a DMA stream reads it
+    def write_memory(self, address: int, data: bytes) -> None: ...  # as a DMA stream writes it
     def flash_changed(self, offset: int, size: int) -> None: ...  # after the model wrote into it
     def system_reset(self) -> None: ...          # SYSRESETREQ, IWDG: reset at the end of this step
     @property
@@ -71,6 +81,7 @@ class Peripheral:
     name = "peripheral"
     base = 0
     size = 0x400
+    traces_pins = True  # False: its changes never reach the pin trace, so need no order with others'
 
     def __init__(self, machine: MachineView) -> None:
         self.machine = machine
@@ -89,8 +100,14 @@ class Peripheral:
         """Bring the model's state up to now_ps (never called with a time earlier than before)."""
 
     def next_event(self) -> int | None:
-        """The emulated time (ps) of the next change the model makes by itself, or None."""
+        """The emulated time (ps) of the next change the CPU must see at once (an interrupt line,
+        a reset, a clock), or None."""
         return None
+
+    def next_change(self) -> int | None:
+        """The emulated time (ps) of the next change the model makes by itself, seen or not by
+        the CPU at once (at or before next_event()), or None."""
+        return self.next_event()
 
 
 def merge_write(old: int, offset: int, size: int, value: int) -> int:

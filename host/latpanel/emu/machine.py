@@ -15,16 +15,27 @@ states on a non-sequential fetch that misses the modelled ART cache) counts inst
 in total and per active exception (0: thread mode; latpanel.emu.counter, latpanel.emu.profile).
 The run's limit is a cycle count. Exception entry adds 12 cycles and return 10 (TRM 3.3.1's
 interrupt latency), charged to the exception; a spin loop the machine skips is charged as the
-cycles it would have taken. Models' events (a timer update, a received byte) are delivered when
-emulated time reaches them, between blocks; an interrupt a model raises is taken at the next block
-boundary.
+cycles it would have taken. A run slice ends at the models' next event (one that may raise an
+interrupt: a timer update, a received byte), where it is delivered; changes nothing but a pin or a
+register shows (a compare on OE, the end of a DMA burst) do not stop the CPU: they are delivered
+in time order before its next bus access after them and at the slice's end (bus.py). An interrupt
+a model raises is taken at the next block boundary.
 
 Exceptions (ARMv7-M Architecture Reference Manual B1.5): the pending exception of highest priority
 whose group priority beats the current execution priority (active exceptions, PRIMASK, BASEPRI) is
 entered by stacking r0-r3, r12, lr, the return address and xPSR on the current stack (8-byte
 aligned, xPSR bit 9 recording the padding), LR = EXC_RETURN, IPSR = the exception number, PC = the
-vector read through VTOR. Unicorn stops an EXC_RETURN branch with interrupt 8 at PC 0xFFFFFFF8;
-the machine then unstacks, and tail-chains into the next pending exception if there is one. The
+vector read through VTOR. Unicorn reports an EXC_RETURN branch as interrupt 8 at PC 0xFFFFFFF8;
+the machine unstacks in that hook and the run goes on at the return address (Unicorn follows a
+PC written in a hook), or stops to tail-chain when another exception is due. Registers go through
+latpanel.emu.registers (one call into libunicorn per group of registers). 
+
+Sleep (B1.5.19): a WFI stops Unicorn after it (the machine hooks every WFI in the code, as it
+hooks the unmasking instructions, to know that it was one); the CPU then sleeps, emulated time
+jumping from event to event with no instruction run and no cycle counted (sleep_ps says how much),
+until an exception is pending whose priority would preempt the execution priority with PRIMASK
+taken as 0 (a pending interrupt wakes a WFI even while PRIMASK masks it; it is taken once PRIMASK
+is cleared). The
 firmware uses no floating point (checked when it is loaded: CONTROL.FPCA never set), so frames
 are always the basic 8 words.
 """
@@ -43,6 +54,7 @@ from unicorn.arm_const import (UC_ARM_REG_BASEPRI, UC_ARM_REG_CONTROL, UC_ARM_RE
 
 from .bus import Irq, Peripheral
 from .counter import BlockCounter
+from .registers import RegisterBank
 from .trace import Trace
 
 FLASH_BASE = 0x08000000
@@ -54,6 +66,7 @@ PERIPH_BASE, PERIPH_SIZE = 0x40000000, 0x20000000
 PPB_BASE, PPB_SIZE = 0xE0000000, 0x00100000
 EXC_RETURN_EXIT = 8  # Unicorn's (QEMU's) EXCP_EXCEPTION_EXIT
 PS_PER_S = 10 ** 12
+NEVER = 1 << 62  # no change due
 FRAME_REGS = (UC_ARM_REG_R0, UC_ARM_REG_R1, UC_ARM_REG_R2, UC_ARM_REG_R3, UC_ARM_REG_R12, UC_ARM_REG_LR)
 
 
@@ -85,6 +98,8 @@ class Machine:
         # each model's next_event(), asked again only after something may have changed it: an
         # access to the model, its events being delivered, a reschedule() or a clock change
         self._next_at: dict[Peripheral, int | None] = {}
+        self._change_at: dict[Peripheral, int | None] = {}  # and its next_change()
+        self._due_ps = 0  # at or before the earliest next_change(): the models to bring up first
         self._stale: set[Peripheral] = set()
         self._writing: Peripheral | None = None  # the model whose register write is running
         self._by_page: dict[int, Peripheral] = {}
@@ -107,6 +122,10 @@ class Machine:
         self.delivered_ps = 0  # the models' events are delivered up to this time (an exception
         # entry moves now_ps on past it: what a pin consumer may settle to is this)
         self._unmask_at: set[int] = set()  # flash offsets of CPSIE i / MSR PRIMASK|BASEPRI
+        self._wfi_at: set[int] = set()  # flash offsets of WFI
+        self._wfi_resume: int | None = None  # the address after the WFI about to run
+        self.sleeping = False
+        self.sleep_ps = 0  # emulated time the CPU slept (WFI)
         self._active: list[tuple[int, int]] = []  # (exception number, EXC_RETURN) of active exceptions
         self.uc.mmio_map(PERIPH_BASE, PERIPH_SIZE, self._mmio_read, PERIPH_BASE, self._mmio_write, PERIPH_BASE)
         self.uc.mmio_map(PPB_BASE, PPB_SIZE, self._mmio_read, PPB_BASE, self._mmio_write, PPB_BASE)
@@ -115,6 +134,19 @@ class Machine:
         self._counted = 0  # cycle count that now_ps includes
         self.counter.install(self.uc)
         self.uc.hook_add(UC_HOOK_INTR, self._on_interrupt)
+        uc = self.uc
+        self._pc = RegisterBank(uc, [UC_ARM_REG_PC])
+        self._masks = RegisterBank(uc, [UC_ARM_REG_BASEPRI, UC_ARM_REG_PRIMASK])
+        self._entry_state = RegisterBank(uc, list(FRAME_REGS) + [UC_ARM_REG_PC, UC_ARM_REG_XPSR, UC_ARM_REG_CONTROL,
+                                                                  UC_ARM_REG_MSP, UC_ARM_REG_PSP])
+        self._enter_on = {False: RegisterBank(uc, [UC_ARM_REG_MSP, UC_ARM_REG_IPSR, UC_ARM_REG_LR, UC_ARM_REG_SP,
+                                                   UC_ARM_REG_PC]),
+                          True: RegisterBank(uc, [UC_ARM_REG_PSP, UC_ARM_REG_IPSR, UC_ARM_REG_LR, UC_ARM_REG_PC])}
+        self._stack_pointers = RegisterBank(uc, [UC_ARM_REG_MSP, UC_ARM_REG_PSP])
+        self._return_to = {False: RegisterBank(uc, list(FRAME_REGS) + [UC_ARM_REG_MSP, UC_ARM_REG_XPSR, UC_ARM_REG_IPSR,
+                                                                       UC_ARM_REG_SP, UC_ARM_REG_PC]),
+                           True: RegisterBank(uc, list(FRAME_REGS) + [UC_ARM_REG_PSP, UC_ARM_REG_XPSR, UC_ARM_REG_IPSR,
+                                                                      UC_ARM_REG_PC])}
         self.uc.hook_add(UC_HOOK_MEM_WRITE_PROT, self._on_flash_store, begin=0, end=SYSMEM_BASE - 1)
 
     # ---- wiring
@@ -142,7 +174,8 @@ class Machine:
     def _irq_changed(self, number: int, level: bool) -> None:
         if self.core is not None:
             self.core.nvic_level(16 + number, level)
-        self.stop_soon()
+        if level:  # a line going low pends nothing: the run goes on
+            self.stop_soon()
 
     # ---- what models may ask (bus.MachineView)
 
@@ -157,6 +190,9 @@ class Machine:
         if model is not None:
             self._stale.discard(model)
             t = self._next_at[model] = model.next_event()
+            c = self._change_at[model] = model.next_change()
+            if c is not None and c < self._due_ps:
+                self._due_ps = c
         else:
             self._stale.update(self.models)
             t = self.next_event_ps()
@@ -177,26 +213,39 @@ class Machine:
         for base in (FLASH_BASE, 0):
             self.uc.ctl_remove_cache(base + offset, base + offset + size)
         self.counter.code_changed()
-        self._scan_unmask(offset, size)
+        self._scan_code(offset, size)
         if self.on_flash_change is not None:
             self.on_flash_change(offset, size)
 
-    def _scan_unmask(self, offset: int, size: int) -> None:
-        """A pending exception that PRIMASK or BASEPRI holds back must be taken right after the
-        instruction that lowers them, which changes no memory the machine would see: find every
-        CPSIE i (0xB662) and MSR PRIMASK/BASEPRI/BASEPRI_MAX, Rn (0xF38n 0x881x; ARMv7-M B5.2.3)
-        in the changed flash and stop the run after each one, before the next instruction (a data word that happens to look
-        like one only costs a needless stop)."""
+    def _scan_code(self, offset: int, size: int) -> None:
+        """Instructions the machine must see run, found in the changed flash and hooked (a data
+        word that happens to look like one only costs a needless hook):
+        - A pending exception that PRIMASK or BASEPRI holds back must be taken right after the
+          instruction that lowers them, which changes no memory the machine would see: every CPSIE
+          i (0xB662) and MSR PRIMASK/BASEPRI/BASEPRI_MAX, Rn (0xF38n 0x881x; ARMv7-M B5.2.3) stops
+          the run after it, before the next instruction.
+        - WFI (0xBF30, and 0xF3AF 0x8003; A7.7.171) stops Unicorn after it without saying why: the
+          hook notes where the WFI would resume, so that run_slice knows the CPU went to sleep."""
         lo, hi = max(0, (offset & ~1) - 4), min(FLASH_SIZE, (offset + size + 5) & ~1)  # halfwords
         hw = np.frombuffer(self._flash_view[lo:hi], dtype="<u2")
         cps = np.flatnonzero(hw == 0xB662)
         msr = np.flatnonzero(((hw[:-1] & 0xFFF0) == 0xF380) & (hw[1:] >= 0x8810) & (hw[1:] <= 0x8812))
+        wfi = np.flatnonzero(hw == 0xBF30)
+        wfi_w = np.flatnonzero((hw[:-1] == 0xF3AF) & (hw[1:] == 0x8003))
         # the hook runs before the instruction at its address: hook the one after the unmasking one
         for at in [lo + 2 * int(i) + 2 for i in cps] + [lo + 2 * int(i) + 4 for i in msr]:
             if at not in self._unmask_at:
                 self._unmask_at.add(at)
                 for base in (FLASH_BASE, 0):
                     self.uc.hook_add(UC_HOOK_CODE, self._on_unmask, begin=base + at, end=base + at)
+        for at in [lo + 2 * int(i) for i in wfi] + [lo + 2 * int(i) for i in wfi_w]:
+            if at not in self._wfi_at:
+                self._wfi_at.add(at)
+                for base in (FLASH_BASE, 0):
+                    self.uc.hook_add(UC_HOOK_CODE, self._on_wfi, begin=base + at, end=base + at)
+
+    def _on_wfi(self, uc, address: int, size: int, _user) -> None:
+        self._wfi_resume = address + size
 
     def _on_unmask(self, uc, address: int, size: int, _user) -> None:
         self._sync()
@@ -225,8 +274,34 @@ class Machine:
         """What a bus master other than the CPU (a DMA stream) reads."""
         return bytes(self.uc.mem_read(address, size))
 
+    def write_memory(self, address: int, data: bytes) -> None:
+        """What a bus master other than the CPU (a DMA stream) writes: into the SRAM array
+        directly (code the CPU runs from SRAM is never a DMA target here: translated code is not
+        dropped), elsewhere through Unicorn."""
+        if SRAM_BASE <= address and address + len(data) <= SRAM_BASE + SRAM_SIZE:
+            ctypes.memmove(ctypes.addressof(self.sram) + address - SRAM_BASE, data, len(data))
+        else:
+            self.uc.mem_write(address, data)
+
     def read32(self, address: int) -> int:
+        offset = address - FLASH_BASE if address >= FLASH_BASE else address
+        if 0 <= offset <= FLASH_SIZE - 4:  # flash and its alias: the array itself (vectors)
+            return struct.unpack_from("<I", self.flash, offset)[0]
         return struct.unpack("<I", self.uc.mem_read(address, 4))[0]
+
+    def pc(self) -> int:
+        return self._pc.read()[0]
+
+    def _stack_write(self, sp: int, frame: bytes) -> None:
+        if SRAM_BASE <= sp and sp + len(frame) <= SRAM_BASE + SRAM_SIZE:  # the array (no code is stacked)
+            ctypes.memmove(ctypes.addressof(self.sram) + sp - SRAM_BASE, frame, len(frame))
+        else:
+            self.uc.mem_write(sp, frame)
+
+    def _stack_read(self, sp: int, size: int) -> bytes:
+        if SRAM_BASE <= sp and sp + size <= SRAM_BASE + SRAM_SIZE:
+            return bytes(memoryview(self.sram)[sp - SRAM_BASE:sp - SRAM_BASE + size])
+        return bytes(self.uc.mem_read(sp, size))
 
     # ---- time
 
@@ -261,9 +336,10 @@ class Machine:
         return self._by_page.get(address >> 10)
 
     def _catch_up_events(self) -> None:
-        """An access in the block that ran past the slice's end: the events due before it (a
-        timer's compare on a pin) happen first, so the pin trace stays in time order."""
-        if self.now_ps >= self._horizon_ps:
+        """Before an access: the changes due before it (a timer's compare on a pin, the end of a
+        DMA burst, or an event in the block that ran past the slice's end) happen first, so the
+        pin trace stays in time order."""
+        if self.now_ps >= self._due_ps or self.now_ps >= self._horizon_ps:
             self._deliver_events()
 
     def _mmio_read(self, uc, offset: int, size: int, base: int) -> int:
@@ -297,7 +373,7 @@ class Machine:
         self._repeats += 1
         if self._repeats < 2:
             return
-        wake = model.wake_ps() if hasattr(model, "wake_ps") else model.next_event()
+        wake = model.wake_ps() if hasattr(model, "wake_ps") else model.next_change()
         if wake is None or wake <= self.now_ps:
             return
         target = min(wake, self._horizon_ps)
@@ -325,20 +401,27 @@ class Machine:
             model.write(address - model.base, size, value & ((1 << (8 * size)) - 1))
         finally:
             self._writing = None
-        self._stale.add(model)
         if model is self.core:
+            self._stale.add(model)
             self.stop_soon()  # enables, pends, priorities: an exception may be due at once
             return
         if model is self.flash_if and (self.flash_if.busy_until_ps() or 0) > self.now_ps:
+            self._stale.add(model)
             self.stop_soon()  # an erase started: the next fetch from flash stalls (run_slice)
             return
         if self.clocks is not None and model is self.clocks:
             self.set_sysclk(self.clocks.sysclk_hz())  # a clock switch: the next instructions' time
             self._stale.update(self.models)  # and every clocked model's next event
+            self._due_ps = 0
             self._set_limit()
         if model is self.flash_if:
             self.counter.flash_timing(model.acr)  # wait states, prefetch, cache of the next fetches
-        t = model.next_event()  # the write may have scheduled something sooner than this slice's end
+        # the write may have scheduled something sooner than this slice's end
+        self._stale.discard(model)
+        t = self._next_at[model] = model.next_event()
+        c = self._change_at[model] = model.next_change()
+        if c is not None and c < self._due_ps:
+            self._due_ps = c
         if t is not None and t < self._horizon_ps:
             self._horizon_ps = t
             self._set_limit()
@@ -365,64 +448,79 @@ class Machine:
         self._sync()
         if intno == EXC_RETURN_EXIT:
             self._exception_return()
+            # the run goes on at the return address (Unicorn follows a PC written in a hook),
+            # unless an exception is due now: a tail-chain, or one the returning handler held off
+            if self._cpu_fault is None and not self._exception_due():
+                return
         else:
             self._cpu_fault = f"CPU exception {intno} at pc 0x{uc.reg_read(UC_ARM_REG_PC):08x}"
+        self.stop_soon()
         uc.emu_stop()
 
-    def execution_priority(self) -> int:
+    def execution_priority(self, primask: bool = True) -> int:
         """B1.5.4: the lowest (most urgent) of the active exceptions' group priorities, PRIMASK
-        (0) and BASEPRI; 256 when nothing boosts it (thread mode)."""
+        (0; not with primask=False) and BASEPRI; 256 when nothing boosts it (thread mode)."""
         prio = 256
         for number, _ in self._active:
             prio = min(prio, self.core.group_priority(number))
-        basepri = self.uc.reg_read(UC_ARM_REG_BASEPRI) & 0xFF
+        basepri, primask_reg = self._masks.read()
+        basepri &= 0xFF
         if basepri:
             prio = min(prio, self.core.group_priority_of(basepri))
-        if self.uc.reg_read(UC_ARM_REG_PRIMASK) & 1:
+        if primask and primask_reg & 1:
             prio = min(prio, 0)
         return prio
 
-    def take_pending(self) -> bool:
-        """Enter the pending exception that may preempt now, if any (B1.5.6)."""
+    def _wakes(self) -> bool:
+        """A WFI ends (B1.5.19): an exception is pending that would preempt with PRIMASK 0."""
         if not self.core.anything_pending():
             return False
         number = self.core.highest_pending()
+        return number is not None and self.core.group_priority(number) < self.execution_priority(primask=False)
+
+    def _exception_due(self) -> int | None:
+        """The pending exception that may preempt now (B1.5.6), if any."""
+        if not self.core.anything_pending():
+            return None
+        number = self.core.highest_pending()
         if number is None or self.core.group_priority(number) >= self.execution_priority():
+            return None
+        return number
+
+    def take_pending(self) -> bool:
+        """Enter the pending exception that may preempt now, if any."""
+        number = self._exception_due()
+        if number is None:
             return False
         self._enter(number)
         return True
 
     def _enter(self, number: int) -> None:
-        uc = self.uc
-        control = uc.reg_read(UC_ARM_REG_CONTROL)
+        self.sleeping = False  # an exception taken ends a WFI; it returns to the instruction after it
+        r0, r1, r2, r3, r12, lr, pc, xpsr, control, msp, psp = self._entry_state.read()
         if control & 0b100:
             raise Fault("the firmware used the FPU (CONTROL.FPCA set): extended frames are not modelled")
         handler_mode = bool(self._active)
         on_psp = not handler_mode and bool(control & 0b10)
-        sp = uc.reg_read(UC_ARM_REG_PSP if on_psp else UC_ARM_REG_MSP)
-        xpsr = uc.reg_read(UC_ARM_REG_XPSR)
+        sp = psp if on_psp else msp
         pad = sp & 4
         sp = (sp - 32) & ~7
-        frame = [uc.reg_read(r) for r in FRAME_REGS] + [uc.reg_read(UC_ARM_REG_PC),
-                                                        (xpsr & ~(1 << 9)) | ((1 << 9) if pad else 0)]
-        uc.mem_write(sp, struct.pack("<8I", *(v & 0xFFFFFFFF for v in frame)))
-        uc.reg_write(UC_ARM_REG_PSP if on_psp else UC_ARM_REG_MSP, sp)
+        self._stack_write(sp, struct.pack("<8I", r0, r1, r2, r3, r12, lr, pc,
+                                          (xpsr & ~(1 << 9)) | ((1 << 9) if pad else 0)))
         exc_return = 0xFFFFFFF1 if handler_mode else (0xFFFFFFFD if on_psp else 0xFFFFFFF9)
         self._active.append((number, exc_return))
         self.core.activate(number)
         self.exceptions_taken += 1
         vector = self.read32((self.core.vtor + 4 * number) & 0xFFFFFFFF)
-        uc.reg_write(UC_ARM_REG_IPSR, number)
-        uc.reg_write(UC_ARM_REG_LR, exc_return)
-        if not on_psp:
-            uc.reg_write(UC_ARM_REG_SP, sp)
-        uc.reg_write(UC_ARM_REG_PC, vector | 1)
+        if on_psp:
+            self._enter_on[True].write((sp, number, exc_return, vector | 1))
+        else:
+            self._enter_on[False].write((sp, number, exc_return, sp, vector | 1))
         self.counter.enter(number)
         self.counter.add(12)  # exception entry: 12 cycles (Cortex-M4 TRM 3.3.1), the handler's
         self._sync()
 
     def _exception_return(self) -> None:
-        uc = self.uc
         if not self._active:
             self._cpu_fault = "exception return with no active exception"
             return
@@ -432,17 +530,15 @@ class Machine:
         self._sync()
         self.counter.enter(self._active[-1][0] if self._active else 0)
         to_psp = (exc_return & 0xF) == 0xD
-        sp = uc.reg_read(UC_ARM_REG_PSP if to_psp else UC_ARM_REG_MSP)
-        r0, r1, r2, r3, r12, lr, pc, xpsr = struct.unpack("<8I", uc.mem_read(sp, 32))
+        msp, psp = self._stack_pointers.read()
+        sp = psp if to_psp else msp
+        r0, r1, r2, r3, r12, lr, pc, xpsr = struct.unpack("<8I", self._stack_read(sp, 32))
         sp += 32 + (4 if xpsr & (1 << 9) else 0)
-        for reg, value in zip(FRAME_REGS, (r0, r1, r2, r3, r12, lr)):
-            uc.reg_write(reg, value)
-        uc.reg_write(UC_ARM_REG_PSP if to_psp else UC_ARM_REG_MSP, sp)
-        uc.reg_write(UC_ARM_REG_XPSR, xpsr & ~(1 << 9))
-        uc.reg_write(UC_ARM_REG_IPSR, self._active[-1][0] if self._active else 0)
-        if not to_psp:
-            uc.reg_write(UC_ARM_REG_SP, sp)
-        uc.reg_write(UC_ARM_REG_PC, pc | 1)
+        ipsr = self._active[-1][0] if self._active else 0
+        if to_psp:
+            self._return_to[True].write((r0, r1, r2, r3, r12, lr, sp, xpsr & ~(1 << 9), ipsr, pc | 1))
+        else:
+            self._return_to[False].write((r0, r1, r2, r3, r12, lr, sp, xpsr & ~(1 << 9), ipsr, sp, pc | 1))
 
     # ---- reset and running
 
@@ -460,6 +556,7 @@ class Machine:
             self.counter.flash_timing(self.flash_if.acr)
         self._reset_requested = False
         self._pending_stores = []
+        self.sleeping, self._wfi_resume = False, None
         uc = self.uc
         uc.reg_write(UC_ARM_REG_PRIMASK, 0)
         uc.reg_write(UC_ARM_REG_BASEPRI, 0)
@@ -472,22 +569,55 @@ class Machine:
         uc.reg_write(UC_ARM_REG_PC, self.read32(4) | 1)
 
     def next_event_ps(self) -> int | None:
+        """The earliest next_event() of the models (and, kept in _due_ps, the earliest change).
+        Models are asked again only when stale: after an access, a delivery, a reschedule, a
+        clock change. A read is taken not to bring a model's changes forward (it clears flags)."""
         if self._stale:
             for model in self._stale:
                 self._next_at[model] = model.next_event()
+                self._change_at[model] = model.next_change()
             self._stale.clear()
+            changes = [c for c in self._change_at.values() if c is not None]
+            self._due_ps = min(changes) if changes else NEVER
         times = [t for t in self._next_at.values() if t is not None]
         return min(times) if times else None
 
     def _deliver_events(self) -> None:
+        """Every model's changes up to now, in time order across the models (one model's pin
+        change before another's later one): the model with the earliest change is brought to
+        it, asked again, and so on."""
         self.next_event_ps()
-        self.delivered_ps = self.now_ps  # every model's events up to here are out (pins included)
-        for model, t in list(self._next_at.items()):
-            if t is not None and t <= self.now_ps:
-                model.advance(self.now_ps)
-                self._stale.add(model)
-                if model is self.clocks:  # an oscillator became ready: the clock tree may differ
-                    self._stale.update(self.models)
+        now = self.now_ps
+        settled: set[Peripheral] = set()  # brought up to now, changes left only at now or later
+        quiet = [m for m, c in self._change_at.items() if c is not None and c <= now and not m.traces_pins]
+        for model in quiet:  # no pin order to keep: all its changes at once (a byte each)
+            model.advance(now)
+            self._next_at[model] = model.next_event()
+            self._change_at[model] = model.next_change()
+        if quiet:
+            changes = [c for c in self._change_at.values() if c is not None]
+            self._due_ps = min(changes) if changes else NEVER
+        while self._due_ps <= now:
+            model, t = min(((m, c) for m, c in self._change_at.items() if c is not None and m not in settled),
+                           key=lambda mc: mc[1], default=(None, None))
+            if model is None or t > now:
+                break
+            model.advance(t)
+            self._next_at[model] = model.next_event()
+            c = self._change_at[model] = model.next_change()
+            if c is not None and c <= t:  # nothing more happens to it before its next access
+                model.advance(now)
+                settled.add(model)
+            if model is self.clocks:  # an oscillator became ready: the clock tree may differ
+                self._stale.update(self.models)
+                self.next_event_ps()
+            else:
+                changes = [c for m, c in self._change_at.items() if c is not None and m not in settled]
+                self._due_ps = min(changes) if changes else NEVER
+        self._stale.update(settled)
+        if settled:
+            self._due_ps = min(self._due_ps, now)  # asked again at the next access
+        self.delivered_ps = now  # every model's events up to here are out (pins included)
 
     def run_until(self, t_end_ps: int) -> None:
         """Run the firmware until emulated time t_end_ps."""
@@ -501,9 +631,10 @@ class Machine:
             self.set_sysclk(self.clocks.sysclk_hz())  # SWS may have followed SW by itself
         nxt = self.next_event_ps()
         self._horizon_ps = min(t_limit_ps, nxt) if nxt is not None else t_limit_ps
-        if self._horizon_ps > self.now_ps and not self._stalled():
+        if self._horizon_ps > self.now_ps and not self._stalled() and not self._asleep():
             self._set_limit()
-            pc = self.uc.reg_read(UC_ARM_REG_PC)
+            pc = self.pc()
+            self._wfi_resume = None
             try:
                 self.uc.emu_start(pc | 1, 0xFFFFFFFF)
                 self.counter.run_ended()
@@ -511,6 +642,8 @@ class Machine:
             except UcError as exc:
                 self._sync()
                 raise Fault(f"{self._cpu_fault or exc} (pc 0x{self.uc.reg_read(UC_ARM_REG_PC):08x})") from None
+            if self._wfi_resume is not None and (self.pc() | 1) == (self._wfi_resume | 1):
+                self.sleeping = True
             if self._pending_stores:
                 self._finish_flash_stores()
         if self._cpu_fault:
@@ -535,10 +668,22 @@ class Machine:
         until = self.flash_if.busy_until_ps()
         if until is None or until <= self.now_ps:
             return False
-        if self._in_flash(self.uc.reg_read(UC_ARM_REG_PC)):
+        if self._in_flash(self.pc()):
             self.now_ps = min(until, self._horizon_ps) if self._horizon_ps > self.now_ps else until
             return True
         return False
+
+    def _asleep(self) -> bool:
+        """After a WFI: asleep until an exception wakes it, time jumping to the slice's end (the
+        next event), where run_slice delivers what is due and asks again."""
+        if not self.sleeping:
+            return False
+        if self.core is not None and self._wakes():
+            self.sleeping = False
+            return False
+        self.sleep_ps += self._horizon_ps - self.now_ps
+        self.now_ps = self._horizon_ps
+        return True
 
     def _finish_flash_stores(self) -> None:
         stores, self._pending_stores = self._pending_stores, []
@@ -556,6 +701,6 @@ class Machine:
         # to run in between but events due before it (delivered in order by the slices that come)
         until = self.flash_if.busy_until_ps()
         nxt = self.next_event_ps()
-        if until is not None and (nxt is None or nxt >= until) and self._in_flash(self.uc.reg_read(UC_ARM_REG_PC)):
+        if until is not None and (nxt is None or nxt >= until) and self._in_flash(self.pc()):
             self.now_ps = max(self.now_ps, until)
             self.flash_if.advance(self.now_ps)

@@ -28,6 +28,7 @@ from ..errors import RuntimeFailure, UserError
 from ..protocol import PROTOCOL_VERSION, Packet, StreamDecoder, decode_packet, wire
 from ..protocol.constants import FLASH_WRITE_OVERHEAD, ErrorCode, ImageState, InfoFlag, MsgType
 from ..protocol.errors import ProtocolError
+from ..protocol.hello_backoff import HelloBackoff
 from ..protocol.messages import (Ack, Boot, EnterBootloader, FlashErase, FlashWrite, GetSlot, Hello, Info, Nak,
                                  Reset, Sector, Slot, UpdateBegin, UpdateVerify)
 from .image import BOARD_HOST, BOARD_STM32F4, FirmwareImage, version_text
@@ -37,11 +38,7 @@ BOARD_NAMES = {BOARD_HOST: "host port (simulator)", BOARD_STM32F4: "STM32F405/40
 # address is refused before the device is touched, not by the bootloader after the old image is gone.
 SLOT_ADDRESS = {BOARD_HOST: 0, BOARD_STM32F4: 0x08008000}
 
-# HELLO again after 25 ms, then twice as long each time up to 0.5 s: a board that was just reset
-# answers within milliseconds once it is up (the first HELLO may come while it still boots and is
-# dropped), and one that is not there is not flooded.
-HELLO_RETRY_FIRST_S = 0.025
-HELLO_RETRY_S = 0.5
+HELLO_RETRY_S = 0.5  # the longest wait between two HELLOs (protocol.hello_backoff)
 READ_POLL_S = 0.002
 # Packets the device could not read (NAK acked_type 0): a line problem, answered by resending.
 LINE_ERRORS = {ErrorCode.BAD_CRC, ErrorCode.FRAMING, ErrorCode.OVERSIZE, ErrorCode.SHORT}
@@ -159,19 +156,16 @@ class Client:
 
     def hello(self, want: Callable[[Info], bool], timeout: float, on_other: Callable[[Info], None] | None = None,
               what: str = "INFO") -> Info:
-        """HELLO (again after HELLO_RETRY_FIRST_S, doubling up to HELLO_RETRY_S) until an INFO that
-        `want` accepts; other INFOs go to on_other."""
+        """HELLO (again and again, protocol.hello_backoff, up to HELLO_RETRY_S apart) until an INFO
+        that `want` accepts; other INFOs go to on_other."""
         deadline = self.clock() + timeout
-        next_hello = 0.0
-        retry = HELLO_RETRY_FIRST_S
+        backoff = HelloBackoff(HELLO_RETRY_S)
         while True:
             now = self.clock()
             if now >= deadline:
                 raise RuntimeFailure(f"no answer from {self.link.name} within {timeout:g} s (no {what} to HELLO)")
-            if now >= next_hello:  # a device that is still booting drops what came early
+            if backoff.due(now):  # a device that is still booting drops what came early
                 self.send(Hello(PROTOCOL_VERSION))
-                next_hello = now + retry
-                retry = min(2 * retry, HELLO_RETRY_S)
             for msg in self.replies(min(0.02, max(0.0, deadline - now))):
                 if isinstance(msg, Nak) and msg.acked_type == MsgType.HELLO and msg.error == ErrorCode.BAD_VERSION:
                     raise RuntimeFailure(f"the device on {self.link.name} does not speak protocol version "

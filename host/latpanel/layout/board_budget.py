@@ -50,15 +50,15 @@ FRAME_BUF_TAIL_B = 12       # lp_frame_buf's fields after rgb[] (2 x u8 + u16 + 
 
 # Measured with arm-none-eabi-size -A (firmware 0.1.0, gcc-arm-none-eabi 12.2): the application's
 # size minus the layout's part computed below, for hex256, quad1024, rect512 and generated 2048-cell
-# chain and select layouts, linked in firmware/components.json's order. RAM: .data + .bss, 9332 ...
-# 9340 B (the scan interrupt's code runs from SRAM, LP_PORT_SCAN_CODE, and varies by a few bytes with
-# the layout; alignment padding between objects depends on the link order), taken as 9340 B, plus the
+# chain and select layouts, linked in firmware/components.json's order. RAM: .data + .bss, 9340 ...
+# 9348 B (the scan interrupt's code runs from SRAM, LP_PORT_SCAN_CODE, and varies by a few bytes with
+# the layout; alignment padding between objects depends on the link order), taken as 9348 B, plus the
 # 4 B gap before .bss (8-byte aligned): the RAM figure is an upper bound within 16 B; the stack and
-# the NOINIT region come from the linker script. Flash: .text + .ARM.exidx + .data, 16341 ... 16533 B
-# (the code changes a little with the layout: module loops, select addressing, 16-bit tables), taken
-# as 16580 B: the flash figure is an upper bound.
-FIXED_FLASH_B = 16580
-FIXED_RAM_B = 9340 + 4
+# the NOINIT region come from the linker script. Flash: .text + .ARM.exidx + .data, about 16620 ...
+# 16837 B (the code changes a little with the layout: module loops, select addressing, 16-bit
+# tables), taken as 16860 B: the flash figure is an upper bound.
+FIXED_FLASH_B = 16860
+FIXED_RAM_B = 9348 + 4
 
 @dataclass(frozen=True)
 class Budget:

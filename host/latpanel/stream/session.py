@@ -39,6 +39,7 @@ from ..protocol import PROTOCOL_VERSION, Packet, StreamDecoder, decode_packet, w
 from ..errors import RuntimeFailure
 from ..protocol.constants import ErrorCode, InfoFlag, MsgType, PixelFormat
 from ..protocol.errors import ProtocolError
+from ..protocol.hello_backoff import HelloBackoff
 from ..protocol.messages import Ack, Credit, GetStats, Hello, Info, Nak, SetBrightness, Stats
 from .transport import PortUnavailable, Transport, TransportGone
 
@@ -56,10 +57,7 @@ def percentile(ordered: list[float], p: float) -> float | None:
     return ordered[lo] + (ordered[hi] - ordered[lo]) * (k - lo)
 
 
-# HELLO again after 25 ms, then twice as long each time up to 0.25 s: a panel that was just reset
-# answers within milliseconds once it is up (the first HELLO may come while it boots and is lost).
-HELLO_RETRY_FIRST_S = 0.025
-HELLO_RETRY_S = 0.25
+HELLO_RETRY_S = 0.25  # the longest wait between two HELLOs (protocol.hello_backoff)
 
 class NoAnswer(Exception):
     """The port opened but nothing answered HELLO with INFO in time."""
@@ -189,19 +187,16 @@ class Session:
         deadline = start + self.hello_timeout
         if give_up is not None:
             deadline = min(deadline, give_up)
-        next_hello = 0.0
-        retry = HELLO_RETRY_FIRST_S
+        backoff = HelloBackoff(HELLO_RETRY_S)
         hello_seqs = []
         info = None
         while info is None:
             now = self.clock()
             if now >= deadline:
                 raise NoAnswer(f"no answer from {t.name} within {deadline - start:.3g} s (no INFO to HELLO)")
-            if now >= next_hello:  # resent: a panel that is still booting drops what came early
+            if backoff.due(now):  # resent: a panel that is still booting drops what came early
                 hello_seqs.append(self._seq)
                 self._write(wire(Hello(PROTOCOL_VERSION), self._next_seq()))
-                next_hello = now + retry
-                retry = min(2 * retry, HELLO_RETRY_S)
             for ev in self._decoder.feed(t.read(min(0.02, max(0.0, deadline - now)))):
                 if not isinstance(ev, Packet):
                     continue

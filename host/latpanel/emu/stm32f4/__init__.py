@@ -8,7 +8,7 @@ RM0090 (the reference manual) and DS8626 (the datasheet's timings), one module e
     usart     Usart1          0x40011000  IRQ 37, the link (tx_sink, offer), paced at the baud rate
     tim       Tim2, Tim3      0x40000000, 0x40000400  IRQ 28, 29; one-pulse, PWM on a pin (TIM3_CH3 = PB0)
     spi       Spi1            0x40013000  IRQ 35, master transmit; trace.shift per frame or DMA burst
-    dma       Dma2            0x40026400  IRQ 56..60, 68..70; memory to SPI1_TX (stream 3 or 5)
+    dma       Dma2            0x40026400  IRQ 56..60, 68..70; memory to SPI1_TX, USART1_RX to memory
     iwdg      Iwdg            0x40003000  LSI watchdog; system reset and IWDGRSTF at timeout
     sysmem    device_signature()  the bytes at 0x1FFF7A10.. (96-bit UID, F_SIZE), read-only
 

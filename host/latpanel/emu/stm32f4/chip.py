@@ -1,6 +1,6 @@
 """The STM32F405 on the panel board: the machine with the core peripherals and the models the port
 touches, wired as the board is (USART1 = the link, TIM3_CH3 on PB0 = OE, SPI1 on PA5/PA7 = the
-chain, fed by DMA2 stream 3, GPIOB/GPIOC = latch and address), and the pin board that turns the
+chain, fed by DMA2 stream 3, USART1's receiver emptied by DMA2 stream 2, GPIOB/GPIOC = latch and address), and the pin board that turns the
 drive pins into light.
 
 RCC's reset flags: a power-on reset sets PORRSTF/PINRSTF/BORRSTF, SYSRESETREQ SFTRSTF, the IWDG
@@ -31,7 +31,8 @@ class Chip:
         m.add(Tim2(m))
         m.add(Tim3(m, outputs={3: (self.gpio["B"], 0, 2)}))  # TIM3_CH3 on PB0, AF2 (drive.c)
         self.spi1 = m.add(Spi1(m))
-        self.dma2 = m.add(Dma2(m, self.spi1))  # stream 3 channel 3 feeds SPI1 (drive.c)
+        # stream 3 channel 3 feeds SPI1 (drive.c), stream 2 channel 4 empties USART1 (link.c)
+        self.dma2 = m.add(Dma2(m, self.spi1, self.usart1))
         self.iwdg = m.add(Iwdg(m, self.rcc))
         m.map_sysmem(DEVICE_SIGNATURE_ADDRESS, device_signature())
         self.pins = PinBoard(layout_path, m.trace)
@@ -55,6 +56,4 @@ class Chip:
         return self.usart1.rx_lost
 
     def pc(self) -> int:
-        from unicorn.arm_const import UC_ARM_REG_PC
-
-        return self.machine.uc.reg_read(UC_ARM_REG_PC)
+        return self.machine.pc()

@@ -1,5 +1,7 @@
-"""DMA2 at 0x40026400 (RM0090 Rev 21 section 10; registers 10.5), the streams that feed SPI1's
-transmit buffer: stream 3 or 5 on channel 3 (table 43, DMA2 request mapping), memory to peripheral.
+"""DMA2 at 0x40026400 (RM0090 Rev 21 section 10; registers 10.5): the streams that feed SPI1's
+transmit buffer, stream 3 or 5 on channel 3, memory to peripheral; and the streams that empty
+USART1's receive buffer, stream 2 or 5 on channel 4, peripheral to memory (table 43, DMA2 request
+mapping).
 
 Registers: LISR/HISR the flags of streams 0-3 / 4-7 (FEIF, DMEIF, TEIF, HTIF, TCIF at bit 0, 6, 16,
 22 of the word plus 0, 2, 3, 4, 5), LIFCR/HIFCR write 1 to clear them (10.5.1-10.5.4); per stream
@@ -14,10 +16,16 @@ When the requests come is SPI1's business: the DMA writes a byte into SPI1_DR wh
 this model reads NDTR and the flags off that schedule. The bytes are read from memory when the
 stream starts (the firmware does not change a buffer while it is on its way out).
 
+USART1_RX: every byte USART1 receives with DMAR set is a request, answered at once (usart.py): the
+byte is written at M0AR + (items - NDTR) and NDTR counts down; HTIF when half the items have
+come, TCIF after the last, when circular mode (10.3.9) reloads NDTR and starts again at M0AR, and
+otherwise EN clears. The byte is in memory from the instant it arrives (the machine delivers the
+arrivals before the CPU's next bus access, so a CPU that reads NDTR finds the bytes it counts).
 Not modelled (a stream set up for anything else stops the emulation with a Fault naming it):
-peripheral-to-memory and memory-to-memory transfers, other peripherals' requests, circular and
+memory-to-memory transfers, other peripherals' requests, circular mode for SPI1_TX and
 double-buffer mode, half-word and word items, bursts, the FIFO's thresholds (FIFO mode moves the
-bytes at the same rate here), priorities between streams (one stream runs), DMA1."""
+bytes at the same rate here), priorities between streams (the two kinds use different streams
+and never wait for each other here), DMA1."""
 from __future__ import annotations
 
 from ..bus import Peripheral, lane, merge_write
@@ -29,7 +37,10 @@ FEIF, DMEIF, TEIF, HTIF, TCIF = 1, 1 << 2, 1 << 3, 1 << 4, 1 << 5
 FLAG_SHIFT = (0, 6, 16, 22)  # stream x % 4's flags in LISR/HISR (10.5.1)
 IRQ_OF_STREAM = (56, 57, 58, 59, 60, 68, 69, 70)  # RM0090 table 61
 SPI1_TX_STREAMS = {3: 3, 5: 3}  # stream: channel (table 43)
+USART1_RX_STREAMS = {2: 4, 5: 4}
 SPI1_DR = 0x4001_300C
+USART1_DR = 0x4001_1004
+SRAM = (0x2000_0000, 0x2002_0000)  # what a peripheral-to-memory stream may write
 REACHABLE = ((0x2000_0000, 0x2002_0000), (0x0800_0000, 0x0810_0000))  # SRAM1+2, flash
 
 
@@ -46,8 +57,10 @@ class Stream:
         self.items = 0           # NDTR at the start of the running transfer
         self.schedule = None     # SPI1's burst: written(t), when the k-th item is written
         self.half_at = self.end_at = None
+        self.receiving = False   # a USART1_RX stream is running
 
     def running(self) -> bool:
+        """An SPI1_TX burst is on its way (a USART1_RX stream runs on the USART's requests)."""
         return self.schedule is not None
 
 
@@ -57,8 +70,9 @@ class Dma2(Peripheral):
     size = 0x400
     clock_gate = ("AHB1", 22)
 
-    def __init__(self, machine, spi) -> None:
+    def __init__(self, machine, spi, usart=None) -> None:
         self.spi = spi
+        self.usart = usart
         self.streams = [Stream(x, machine.irq(IRQ_OF_STREAM[x])) for x in range(8)]
         super().__init__(machine)
 
@@ -66,6 +80,7 @@ class Dma2(Peripheral):
         for s in self.streams:
             s.reset()
             s.irq.set(False)
+        self._detach_usart()
 
     # ---- time
     def advance(self, now_ps: int) -> None:
@@ -110,8 +125,12 @@ class Dma2(Peripheral):
         now = self.machine.now_ps
         c = s.cr
         what = f"DMA2 stream {s.index}"
+        if USART1_RX_STREAMS.get(s.index) == (c >> 25) & 7 and s.par == USART1_DR and self.usart is not None:
+            self._start_receiving(s)
+            return
         if SPI1_TX_STREAMS.get(s.index) != (c >> 25) & 7 or s.par != SPI1_DR:
-            raise Fault(f"{what}: only SPI1_TX (stream 3 or 5, channel 3, PAR = SPI1_DR) is modelled")
+            raise Fault(f"{what}: only SPI1_TX (stream 3 or 5, channel 3, PAR = SPI1_DR) and USART1_RX "
+                        "(stream 2 or 5, channel 4, PAR = USART1_DR) are modelled")
         if (c >> 6) & 3 != 1 or c & (CR_CIRC | CR_DBM | CR_PINC | CR_PFCTRL) or not c & CR_MINC:
             raise Fault(f"{what}: only memory-to-peripheral, incrementing memory, no circular or double "
                         "buffer mode is modelled")
@@ -133,8 +152,58 @@ class Dma2(Peripheral):
         s.half_at = s.schedule.written_at((n + 1) // 2 - 1) if n >= 2 else None
         self._catch_up(s, now)
 
+    # ---- USART1_RX
+
+    def _start_receiving(self, s: Stream) -> None:
+        c = s.cr
+        what = f"DMA2 stream {s.index} (USART1_RX)"
+        if (c >> 6) & 3 != 0 or c & (CR_DBM | CR_PINC | CR_PFCTRL) or not c & CR_MINC:
+            raise Fault(f"{what}: only peripheral-to-memory, incrementing memory, no double buffer is modelled")
+        if (c >> 11) & 3 or (c >> 13) & 3 or (c >> 21) & 0xF:
+            raise Fault(f"{what}: only byte items without bursts are modelled")
+        if s.ndtr == 0:
+            s.cr &= ~CR_EN
+            return
+        if not (SRAM[0] <= s.m0ar and s.m0ar + s.ndtr <= SRAM[1]):
+            s.flags |= TEIF  # the CCM or flash: a bus error (2.3.1)
+            s.cr &= ~CR_EN
+            self._update_irq(s)
+            return
+        s.items = s.ndtr
+        s.receiving = True
+        self.usart.dma_rx = lambda byte, t, s=s: self._receive(s, byte)
+        self.usart.dma_rx_interrupts = lambda s=s: bool(s.cr & (CR_TCIE | CR_HTIE | CR_TEIE))
+        self.machine.reschedule(self.usart)
+
+    def _receive(self, s: Stream, byte: int) -> bool:
+        self.machine.write_memory(s.m0ar + s.items - s.ndtr, bytes((byte,)))
+        s.ndtr -= 1
+        if s.items - s.ndtr == s.items // 2 and s.items >= 2:
+            s.flags |= HTIF
+        if s.ndtr == 0:
+            s.flags |= TCIF
+            if s.cr & CR_CIRC:
+                s.ndtr = s.items  # 10.3.9: reloaded, on from M0AR
+            else:
+                s.cr &= ~CR_EN
+                s.receiving = False
+                self._detach_usart()
+        self._update_irq(s)
+        return True
+
+    def _detach_usart(self) -> None:
+        if self.usart is not None:
+            self.usart.dma_rx = None
+            self.usart.dma_rx_interrupts = lambda: False
+
     def _stop(self, s: Stream) -> None:
         """EN cleared by software: the items written so far go out, the rest stay in NDTR."""
+        if s.receiving:  # what has come stays in memory, NDTR says how much is left
+            s.receiving = False
+            self._detach_usart()
+            s.flags |= TCIF
+            self._update_irq(s)
+            return
         now = self.machine.now_ps
         written = s.schedule.written(now)
         self.spi.dma_truncate(written)

@@ -50,6 +50,7 @@ class Gpio(Peripheral):
         self._lckr = 0
         self._lock_step = 0
         self._level: list = [None] * 16  # the level last traced per pin (kept while undriven)
+        self._outputs_of, self._outputs = None, 0
         self._refresh_all(self.machine.now_ps)
 
     # ---- what other models and the board use ----
@@ -88,9 +89,19 @@ class Gpio(Peripheral):
         for pin in range(16):
             self.refresh(pin, t_ps)
 
+    def _output_pins(self) -> int:
+        """The pins in output mode, as a mask (kept until MODER changes)."""
+        if self._outputs_of != self.moder:
+            self._outputs_of = self.moder
+            self._outputs = sum(1 << pin for pin in range(16) if self.mode(pin) == MODE_OUTPUT)
+        return self._outputs
+
     def _idr(self) -> int:
-        idr = 0
+        outputs = self._output_pins()  # they read back their ODR bit (the common case: no walk)
+        idr = self.odr & outputs
         for pin in range(16):
+            if outputs >> pin & 1:
+                continue
             level = self._driven(pin)
             if level is None and self.mode(pin) != MODE_ANALOG:
                 level = self._external.get(pin)
@@ -104,24 +115,33 @@ class Gpio(Peripheral):
     def _word(self, reg: int) -> int:
         if reg == 0x1C:
             return self._lckr | (LCKK if self._lock_active else 0)
+        if reg == 0x10:
+            return self._idr()  # computed only when read: it walks every pin
         return {0x00: self.moder, 0x04: self.otyper, 0x08: self.ospeedr, 0x0C: self.pupdr,
-                0x10: self._idr(), 0x14: self.odr, 0x20: self.afr[0], 0x24: self.afr[1]}.get(reg, 0)
+                0x14: self.odr, 0x20: self.afr[0], 0x24: self.afr[1]}.get(reg, 0)
 
     def read(self, offset: int, size: int) -> int:
         return lane(self._word(offset & ~3), offset, size)
 
     def write(self, offset: int, size: int, value: int) -> None:
         reg = offset & ~3
-        if reg == 0x18:  # BSRR: unwritten lanes are 0, i.e. no action
-            word = merge_write(0, offset, size, value)
-            self.odr = (self.odr & ~(word >> 16) | word) & 0xFFFF  # set after reset: BSx wins
-        elif reg == 0x1C:
+        if reg in (0x14, 0x18):
+            if reg == 0x18:  # BSRR: unwritten lanes are 0, i.e. no action
+                word = merge_write(0, offset, size, value)
+                odr = (self.odr & ~(word >> 16) | word) & 0xFFFF  # set after reset: BSx wins
+            else:
+                odr = merge_write(self.odr, offset, size, value) & 0xFFFF
+            changed, self.odr = odr ^ self.odr, odr
+            now = self.machine.now_ps
+            for pin in range(16):  # ODR sets only output pins' levels: the others stay as they are
+                if changed >> pin & 1:
+                    self.refresh(pin, now)
+            return
+        if reg == 0x1C:
             self._lock_key(merge_write(self._word(reg), offset, size, value))
         else:
             word = merge_write(self._word(reg), offset, size, value)
-            if reg == 0x14:
-                self.odr = word & 0xFFFF
-            elif reg in (0x00, 0x08, 0x0C):
+            if reg in (0x00, 0x08, 0x0C):
                 keep = _field_mask(self._locked, 2)
                 name = {0x00: "moder", 0x08: "ospeedr", 0x0C: "pupdr"}[reg]
                 setattr(self, name, (getattr(self, name) & keep) | (word & ~keep))

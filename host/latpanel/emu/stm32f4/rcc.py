@@ -67,6 +67,7 @@ class Rcc(Peripheral):
         now = self.machine.now_ps
         self._now = now
         self.regs = dict(PLAIN_RESET)
+        self._frequency_key = None
         self.cr = CR_HSION | HSITRIM_RESET
         self.cfgr = 0          # SW and SWS: HSI (7.2.6: HSI after a system reset)
         self.lsion = False
@@ -198,24 +199,39 @@ class Rcc(Peripheral):
         src = (self.hse_hz or 0) if self._pll_input() == "HSE" else HSI_HZ
         return src * n // (m * p) if m >= 2 and n >= 2 else 0
 
+    def _frequencies(self) -> tuple[int, int, int, int, int, int]:
+        """SYSCLK, HCLK, PCLK1, PCLK2 and the APB1/APB2 timer clocks: a function of CFGR (SWS and
+        the prescalers) and PLLCFGR alone, so kept until one of them changes (every timer and the
+        machine ask for them at each step)."""
+        key = (self.cfgr, self.regs[0x04])
+        if key != self._frequency_key:
+            sws = (self.cfgr >> 2) & 3
+            sysclk = self.pll_hz() if sws == SW_PLL else (self.hse_hz or 0) if sws == SW_HSE else HSI_HZ
+            hclk = sysclk // AHB_DIV[(self.cfgr >> 4) & 0xF]
+            div1, div2 = APB_DIV[(self.cfgr >> 10) & 7], APB_DIV[(self.cfgr >> 13) & 7]
+            pclk1, pclk2 = hclk // div1, hclk // div2
+            self._frequency_key = key
+            self._frequency = (sysclk, hclk, pclk1, pclk2, pclk1 * (1 if div1 == 1 else 2),
+                               pclk2 * (1 if div2 == 1 else 2))
+        return self._frequency
+
     def sysclk_hz(self) -> int:
-        sws = (self.cfgr >> 2) & 3
-        return self.pll_hz() if sws == SW_PLL else (self.hse_hz or 0) if sws == SW_HSE else HSI_HZ
+        return self._frequencies()[0]
 
     def hclk_hz(self) -> int:
-        return self.sysclk_hz() // AHB_DIV[(self.cfgr >> 4) & 0xF]
+        return self._frequencies()[1]
 
     def pclk1_hz(self) -> int:
-        return self.hclk_hz() // APB_DIV[(self.cfgr >> 10) & 7]
+        return self._frequencies()[2]
 
     def pclk2_hz(self) -> int:
-        return self.hclk_hz() // APB_DIV[(self.cfgr >> 13) & 7]
+        return self._frequencies()[3]
 
     def apb1_timer_hz(self) -> int:
-        return self.pclk1_hz() * (1 if APB_DIV[(self.cfgr >> 10) & 7] == 1 else 2)
+        return self._frequencies()[4]
 
     def apb2_timer_hz(self) -> int:
-        return self.pclk2_hz() * (1 if APB_DIV[(self.cfgr >> 13) & 7] == 1 else 2)
+        return self._frequencies()[5]
 
     def enabled(self, bus: str, bit: int) -> bool:
         return bool(self.regs[ENR[bus]] >> bit & 1)

@@ -27,6 +27,8 @@ from __future__ import annotations
 
 from bisect import bisect_right
 
+import numpy as np
+
 from ..bus import Peripheral, lane, merge_write
 from ..machine import Fault
 
@@ -117,8 +119,9 @@ class Spi1(Peripheral):
 
     def _dma_finish(self) -> None:
         d, self._dma = self._dma, None
-        order = range(8) if self.cr1 & CR1_LSBFIRST else range(7, -1, -1)
-        self.machine.trace.shift(bytes((byte >> k) & 1 for byte in d.data for k in order), d.start, d.ps_per_bit)
+        bits = np.unpackbits(np.frombuffer(d.data, dtype=np.uint8),
+                             bitorder="little" if self.cr1 & CR1_LSBFIRST else "big")
+        self.machine.trace.shift(bits.tobytes(), d.start, d.ps_per_bit)
         if not self.cr1 & (CR1_BIDIMODE | CR1_RXONLY):  # full duplex: a byte came in per byte out
             self.flags |= SR_OVR if (self.flags & SR_RXNE or len(d.data) > 1) else 0
             self.flags |= SR_RXNE
@@ -179,10 +182,16 @@ class Spi1(Peripheral):
     def next_event(self) -> int | None:
         """The end of the frame being shifted, when an interrupt could follow from it. Without one
         enabled nothing outside sees the frame end until the CPU reads SR or DR, and advance()
-        then catches up (the port polls TXE and BSY): no event, no stop for every byte. A DMA
-        burst's end is always an event: its bits reach the pin trace then, before any later pin."""
+        then catches up (the port polls TXE and BSY): no event, no stop for every byte."""
+        if self.cr2 & (CR2_TXEIE | CR2_RXNEIE | CR2_ERRIE):
+            return self.next_change()
+        return None
+
+    def next_change(self) -> int | None:
+        """The end of the frame being shifted or of the DMA burst: the bits reach the pin trace
+        then (the machine delivers it before any later pin change)."""
         times = []
-        if self._frame is not None and self.cr2 & (CR2_TXEIE | CR2_RXNEIE | CR2_ERRIE):
+        if self._frame is not None:
             times.append(self._frame[3])
         if self._dma is not None:
             times.append(self._dma.ends[-1])

@@ -123,10 +123,20 @@ class GeneralPurposeTimer(Peripheral):
             self._phase, self._tick = counted % (self._psc + 1), k
         self._clock(now_ps)
 
-    def next_event(self) -> int | None:
+    def next_change(self) -> int | None:
+        """The next overflow or compare match: a flag, a preload, the output on its pin."""
         if not self.cr1 & CR1_CEN:
             return None
         return self._time_of(self._event_tick(self._next()[0]))
+
+    def next_event(self) -> int | None:
+        """A change that may raise the interrupt line: the next update when UIE (or any change
+        when a compare interrupt is enabled); a compare that only moves a pin is not one."""
+        if not self.cr1 & CR1_CEN or not self.dier & 0x5F:
+            return None
+        if self.dier & 0x5E or self.cr1 & CR1_UDIS:  # CCxIE, TIE; UDIS: judged change by change
+            return self.next_change()
+        return self._time_of(self._event_tick((self._arr - self._cnt) % (self._mask + 1) + 1))
 
     def _update_event(self, by_counter: bool) -> None:
         if self.cr1 & CR1_UDIS:
@@ -175,6 +185,12 @@ class GeneralPurposeTimer(Peripheral):
     # ---- registers ----
 
     def _word(self, reg: int) -> int:
+        if reg == 0x00:
+            return self.cr1
+        if reg == 0x10:
+            return self.sr
+        if reg == 0x24:
+            return self._cnt
         if reg in CCR_OFFSETS:
             return self.ccr[CCR_OFFSETS.index(reg)]
         return {0x00: self.cr1, 0x04: self.cr2, 0x08: self.smcr, 0x0C: self.dier, 0x10: self.sr,

@@ -15,9 +15,13 @@ apart, the first one frame after it was offered (or after the previous byte). A 
 while RXNE is set is lost and sets ORE; RXNE clears on a DR read, ORE (and NF, FE, PE) on a read of
 SR followed by a read of DR (30.6.1). Bytes that reach a disabled receiver are lost (`rx_lost`).
 
+DMA (30.3.13): with CR3.DMAR a received byte requests the DMA stream attached to USART1_RX
+(`dma_rx`, set by the DMA2 model while such a stream runs), which reads DR at once: the byte goes
+to the stream, RXNE is cleared again, so no overrun can occur while the stream keeps up.
+
 The interrupt line (30.4, table 147) is TXE.TXEIE | TC.TCIE | (RXNE or ORE).RXNEIE | IDLE.IDLEIE |
 PE.PEIE. Not modelled: parity, noise and framing errors (the line is clean), IDLE, LIN, smartcard,
-IrDA, hardware flow control, DMA requests."""
+IrDA, hardware flow control, transmit DMA (DMAT)."""
 from __future__ import annotations
 
 from collections import deque
@@ -29,6 +33,7 @@ SR_RC_W0 = SR_RXNE | SR_TC | (1 << 8) | (1 << 9)  # RXNE, TC, LBD, CTS: cleared 
 SR_ERRORS = SR_PE | SR_FE | SR_NF | SR_ORE | SR_IDLE
 CR1_RE, CR1_TE, CR1_IDLEIE, CR1_RXNEIE, CR1_TCIE, CR1_TXEIE, CR1_PEIE = 4, 8, 16, 32, 64, 128, 256
 CR1_M, CR1_UE, CR1_OVER8 = 1 << 12, 1 << 13, 1 << 15
+CR3_DMAR = 1 << 6
 STOP_HALF_BITS = (2, 1, 4, 3)  # CR2 STOP: 1, 0.5, 2, 1.5 stop bits
 IDLE_FRAME = None              # what the shift register holds while it sends the idle frame
 
@@ -40,9 +45,15 @@ class Usart1(Peripheral):
     clock_gate = ("APB2", 4)
     irq_number = 37
 
+    traces_pins = False  # its changes are bytes (tx_sink, the DMA): no order with pin changes needed
+
     def __init__(self, machine, tx_sink=None) -> None:
         self.tx_sink = tx_sink
         self._irq = machine.irq(self.irq_number)
+        # the DMA stream on USART1_RX: dma_rx(byte, t_ps) -> True once it took the byte; its
+        # interrupts may come with any byte (dma_rx_interrupts())
+        self.dma_rx = None
+        self.dma_rx_interrupts = lambda: False
         super().__init__(machine)
 
     def reset(self) -> None:
@@ -96,7 +107,7 @@ class Usart1(Peripheral):
                 self.sr |= SR_TC
         while self._rx_next is not None and self._rx_next <= now_ps:
             t = self._rx_line_free = self._rx_next
-            self._arrive(self._rx.popleft())
+            self._arrive(self._rx.popleft(), t)
             frame = self.frame_ps()
             self._rx_next = t + frame if self._rx and frame else None
             if self._rx_next is None:
@@ -104,9 +115,23 @@ class Usart1(Peripheral):
                 self._rx.clear()
         self._update_irq()
 
-    def next_event(self) -> int | None:
+    def next_change(self) -> int | None:
         times = [t for t in (self._shift_end, self._rx_next) if t is not None]
         return min(times) if times else None
+
+    def next_event(self) -> int | None:
+        """A frame that may raise an interrupt: a sent one with TXEIE or TCIE, a received one
+        with RXNEIE or a DMA stream's interrupt enabled. A byte the DMA takes quietly, or one
+        sent with no interrupt, is only a change (delivered before the CPU's next access)."""
+        times = []
+        if self._shift_end is not None and self.cr1 & (CR1_TXEIE | CR1_TCIE):
+            times.append(self._shift_end)
+        if self._rx_next is not None and (self.cr1 & CR1_RXNEIE or (self._dma_takes() and self.dma_rx_interrupts())):
+            times.append(self._rx_next)
+        return min(times) if times else None
+
+    def _dma_takes(self) -> bool:
+        return bool(self.cr3 & CR3_DMAR) and self.dma_rx is not None
 
     # ---- the link ----
 
@@ -123,9 +148,11 @@ class Usart1(Peripheral):
             self._rx_next = max(now, self._rx_line_free) + frame
         self.machine.reschedule()
 
-    def _arrive(self, byte: int) -> None:
+    def _arrive(self, byte: int, t: int) -> None:
         if not self._on(CR1_RE):
             self.rx_lost += 1
+        elif self._dma_takes() and not self.sr & SR_RXNE and self.dma_rx(byte, t):
+            self._rdr = byte  # RXNE set, and cleared by the DMA's read of DR at once
         elif self.sr & SR_RXNE:
             self.sr |= SR_ORE  # RDR keeps the previous byte, this one is lost (30.3.3)
         else:
