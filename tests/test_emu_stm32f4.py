@@ -1,7 +1,7 @@
 """The real STM32F4 binaries (`make firmware BOARD=stm32f4`, latpanel-full.bin) on the emulated
 STM32F405 (latpanel.emu): the bootloader hands over to the application from reset, which answers
-HELLO with the layout's id and the version lp_core.h names, and sleeps between interrupts (a
-byte wakes it); the clock falls back to the PLL on HSI
+HELLO with the layout's id and the version lp_core.h names, and sleeps between interrupts (and
+still answers at once); the clock falls back to the PLL on HSI
 when the crystal never starts; a frame sent over USART1 comes out of the drive pins, decoded by the
 pin board, as the frame through the CIE table; OE is never on while the latch or the address moves;
 and `latpanel sim --board stm32f4` serves it on a pty that `latpanel info` reads. Expected values
@@ -101,7 +101,7 @@ def test_from_reset_the_bootloader_starts_the_application_which_answers_hello(im
     assert rcc.sysclk_hz() == 168_000_000 and rcc.pclk2_hz() == 84_000_000  # clock.c's tree from HSE
 
 
-def test_with_nothing_to_do_the_application_sleeps_and_a_byte_wakes_it(image):
+def test_with_nothing_to_do_the_application_sleeps_and_still_answers_at_once(image):
     panel = EmulatedPanel(HEX256, image)
     host = Host(panel)
     host.until(Info, 200 * MS, resend=Hello(host_version=1))
@@ -111,11 +111,12 @@ def test_with_nothing_to_do_the_application_sleeps_and_a_byte_wakes_it(image):
     # main.c sleeps (WFI) between interrupts: the scan takes about a quarter of hex256's CPU
     # (bench/firmware.py), so an idle board sleeps well over half of the time
     assert (m.sleep_ps - slept0) / (m.now_ps - t0) > 0.5
-    # asleep, a HELLO is still answered: its bytes' interrupts wake the core (well within 1 ms:
-    # the packet is 20 bytes at 2 Mbaud, 0.1 ms, and handling it takes microseconds)
+    # asleep, a HELLO is still answered: the DMA puts its bytes in the ring, and the core reads
+    # them when the scan's next slot end wakes it (within 3 ms: the packet is 20 bytes at 2 Mbaud,
+    # 0.1 ms; a slot lasts at most 1 ms, drive.c's dark idle step; handling it takes microseconds)
     host.replies.clear()
     host.send(Hello(host_version=1))
-    host.run(1 * MS)
+    host.run(3 * MS)
     assert any(isinstance(r, Info) for r in host.replies), host.replies
 
 
