@@ -736,6 +736,14 @@ def test_usart_dma_without_circular_mode_stops_after_its_items():
     assert m.rd(u, USR, at=t + 21 * US) & (RXNE | ORE) == RXNE | ORE and m.rd(u, UDR) == 0xA3
 
 
+def test_usart_dma_started_late_takes_the_byte_already_waiting_in_rdr():
+    m, u, dma, t = usart_with_dma()
+    u.offer(b"\x5a")
+    assert m.rd(u, USR, at=t + 10 * US) & RXNE           # no stream yet: RXNE, the byte in RDR
+    m.wr(dma, S2CR, P2M_BYTES | CIRC | EN)                 # DMAR requests while RXNE is set
+    assert m.sram[0x200] == 0x5A and m.rd(dma, S2NDTR) == 3 and not m.rd(u, USR) & RXNE
+
+
 def test_usart_dma_into_the_ccm_is_a_transfer_error():
     m, u, dma, t = usart_with_dma(at=0x1000_0000)          # CCM: no DMA path to it (RM0090 2.3.1)
     m.wr(dma, S2CR, P2M_BYTES | CIRC | EN, at=t)

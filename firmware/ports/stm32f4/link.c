@@ -4,7 +4,7 @@
  *
  * Why DMA: at 2 Mbaud a byte comes every 5 us, 200 000 a second. Taken by an interrupt each, that
  * was about 10 % of the CPU (bench/firmware.py measured 88 cycles per byte), and a byte was lost
- * whenever something held the interrupt off for two byte times. DMA2 stream 2 channel 4
+ * (ORE) whenever something held the interrupt off for more than a byte time. DMA2 stream 2 channel 4
  * (USART1_RX, RM0090 10.3.3 table 43) in circular mode (10.3.9) copies each byte into the ring as
  * it arrives, and the ring's write position is LP_STM32_RX_RING - NDTR. A reader that lets the
  * DMA lap it (the main loop more than 20 ms behind the link) finds older bytes overwritten: the

@@ -173,6 +173,7 @@ class Dma2(Peripheral):
         s.receiving = True
         self.usart.dma_rx = lambda byte, t, s=s: self._receive(s, byte)
         self.usart.dma_rx_interrupts = lambda s=s: bool(s.cr & (CR_TCIE | CR_HTIE | CR_TEIE))
+        self.usart.dma_attached()
         self.machine.reschedule(self.usart)
 
     def _receive(self, s: Stream, byte: int) -> bool:

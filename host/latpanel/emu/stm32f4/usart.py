@@ -133,6 +133,13 @@ class Usart1(Peripheral):
     def _dma_takes(self) -> bool:
         return bool(self.cr3 & CR3_DMAR) and self.dma_rx is not None
 
+    def dma_attached(self) -> None:
+        """A stream on USART1_RX has started: a byte already waiting in RDR is a request too
+        (DMAR asks while RXNE is set), answered at once."""
+        if self._dma_takes() and self.sr & SR_RXNE and self.dma_rx(self._rdr, self.machine.now_ps):
+            self.sr &= ~SR_RXNE
+            self._update_irq()
+
     # ---- the link ----
 
     def offer(self, data: bytes) -> None:
