@@ -28,7 +28,7 @@ aligned, xPSR bit 9 recording the padding), LR = EXC_RETURN, IPSR = the exceptio
 vector read through VTOR. Unicorn reports an EXC_RETURN branch as interrupt 8 at PC 0xFFFFFFF8;
 the machine unstacks in that hook and the run goes on at the return address (Unicorn follows a
 PC written in a hook), or stops to tail-chain when another exception is due. Registers go through
-latpanel.emu.registers (one call into libunicorn per group of registers). 
+latpanel.emu.registers (one call into libunicorn per group of registers).
 
 Sleep (B1.5.19): a WFI stops Unicorn after it (the machine hooks every WFI in the code, as it
 hooks the unmasking instructions, to know that it was one); the CPU then sleeps, emulated time
@@ -271,13 +271,16 @@ class Machine:
         self.uc.mem_write(address, data)
 
     def read_memory(self, address: int, size: int) -> bytes:
-        """What a bus master other than the CPU (a DMA stream) reads."""
+        """What a bus master other than the CPU (a DMA stream, exception entry) reads: from the
+        SRAM array directly, elsewhere through Unicorn."""
+        if SRAM_BASE <= address and address + size <= SRAM_BASE + SRAM_SIZE:
+            return bytes(memoryview(self.sram)[address - SRAM_BASE:address - SRAM_BASE + size])
         return bytes(self.uc.mem_read(address, size))
 
     def write_memory(self, address: int, data: bytes) -> None:
-        """What a bus master other than the CPU (a DMA stream) writes: into the SRAM array
-        directly (code the CPU runs from SRAM is never a DMA target here: translated code is not
-        dropped), elsewhere through Unicorn."""
+        """What a bus master other than the CPU (a DMA stream, exception entry) writes: into the
+        SRAM array directly (code run from SRAM is never a target here, a DMA's or a stack frame:
+        translated code is not dropped), elsewhere through Unicorn."""
         if SRAM_BASE <= address and address + len(data) <= SRAM_BASE + SRAM_SIZE:
             ctypes.memmove(ctypes.addressof(self.sram) + address - SRAM_BASE, data, len(data))
         else:
@@ -291,17 +294,6 @@ class Machine:
 
     def pc(self) -> int:
         return self._pc.read()[0]
-
-    def _stack_write(self, sp: int, frame: bytes) -> None:
-        if SRAM_BASE <= sp and sp + len(frame) <= SRAM_BASE + SRAM_SIZE:  # the array (no code is stacked)
-            ctypes.memmove(ctypes.addressof(self.sram) + sp - SRAM_BASE, frame, len(frame))
-        else:
-            self.uc.mem_write(sp, frame)
-
-    def _stack_read(self, sp: int, size: int) -> bytes:
-        if SRAM_BASE <= sp and sp + size <= SRAM_BASE + SRAM_SIZE:
-            return bytes(memoryview(self.sram)[sp - SRAM_BASE:sp - SRAM_BASE + size])
-        return bytes(self.uc.mem_read(sp, size))
 
     # ---- time
 
@@ -505,8 +497,8 @@ class Machine:
         sp = psp if on_psp else msp
         pad = sp & 4
         sp = (sp - 32) & ~7
-        self._stack_write(sp, struct.pack("<8I", r0, r1, r2, r3, r12, lr, pc,
-                                          (xpsr & ~(1 << 9)) | ((1 << 9) if pad else 0)))
+        self.write_memory(sp, struct.pack("<8I", r0, r1, r2, r3, r12, lr, pc,
+                                           (xpsr & ~(1 << 9)) | ((1 << 9) if pad else 0)))
         exc_return = 0xFFFFFFF1 if handler_mode else (0xFFFFFFFD if on_psp else 0xFFFFFFF9)
         self._active.append((number, exc_return))
         self.core.activate(number)
@@ -532,7 +524,7 @@ class Machine:
         to_psp = (exc_return & 0xF) == 0xD
         msp, psp = self._stack_pointers.read()
         sp = psp if to_psp else msp
-        r0, r1, r2, r3, r12, lr, pc, xpsr = struct.unpack("<8I", self._stack_read(sp, 32))
+        r0, r1, r2, r3, r12, lr, pc, xpsr = struct.unpack("<8I", self.read_memory(sp, 32))
         sp += 32 + (4 if xpsr & (1 << 9) else 0)
         ipsr = self._active[-1][0] if self._active else 0
         if to_psp:
@@ -577,46 +569,38 @@ class Machine:
                 self._next_at[model] = model.next_event()
                 self._change_at[model] = model.next_change()
             self._stale.clear()
-            changes = [c for c in self._change_at.values() if c is not None]
-            self._due_ps = min(changes) if changes else NEVER
+            self._due_ps = self._earliest_change()
         times = [t for t in self._next_at.values() if t is not None]
         return min(times) if times else None
+
+    def _earliest_change(self) -> int:
+        changes = [c for c in self._change_at.values() if c is not None]
+        return min(changes) if changes else NEVER
 
     def _deliver_events(self) -> None:
         """Every model's changes up to now, in time order across the models (one model's pin
         change before another's later one): the model with the earliest change is brought to
-        it, asked again, and so on."""
+        it, asked again, and so on. A model whose changes reach no pin is brought to now at once."""
         self.next_event_ps()
         now = self.now_ps
-        settled: set[Peripheral] = set()  # brought up to now, changes left only at now or later
         quiet = [m for m, c in self._change_at.items() if c is not None and c <= now and not m.traces_pins]
-        for model in quiet:  # no pin order to keep: all its changes at once (a byte each)
+        for model in quiet:
             model.advance(now)
             self._next_at[model] = model.next_event()
             self._change_at[model] = model.next_change()
         if quiet:
-            changes = [c for c in self._change_at.values() if c is not None]
-            self._due_ps = min(changes) if changes else NEVER
+            self._due_ps = self._earliest_change()
         while self._due_ps <= now:
-            model, t = min(((m, c) for m, c in self._change_at.items() if c is not None and m not in settled),
-                           key=lambda mc: mc[1], default=(None, None))
-            if model is None or t > now:
-                break
+            model, t = min(((m, c) for m, c in self._change_at.items() if c is not None), key=lambda mc: mc[1])
             model.advance(t)
             self._next_at[model] = model.next_event()
             c = self._change_at[model] = model.next_change()
-            if c is not None and c <= t:  # nothing more happens to it before its next access
-                model.advance(now)
-                settled.add(model)
+            # a model brought to its change has it behind it: one still due then is a model's bug
+            assert c is None or c > t, f"{model.name}: next_change() {c} after advance({t})"
             if model is self.clocks:  # an oscillator became ready: the clock tree may differ
                 self._stale.update(self.models)
                 self.next_event_ps()
-            else:
-                changes = [c for m, c in self._change_at.items() if c is not None and m not in settled]
-                self._due_ps = min(changes) if changes else NEVER
-        self._stale.update(settled)
-        if settled:
-            self._due_ps = min(self._due_ps, now)  # asked again at the next access
+            self._due_ps = self._earliest_change()
         self.delivered_ps = now  # every model's events up to here are out (pins included)
 
     def run_until(self, t_end_ps: int) -> None:
