@@ -70,16 +70,20 @@ def test_latpanel_stream_to_the_emulated_board_is_answered_without_link_errors(t
 
 
 def test_the_emulated_board_s_light_goes_to_record_and_snapshot(tmp_path):
-    """`--record` and `--snapshot` of the emulated board: after a solid red frame is streamed and
+    """`--record` and `--snapshot` of the emulated board: after solid red frames are streamed and
     kept, the last recorded frame has every cell red and nothing else (the pins' light through the
     inverse CIE table: red below full, as the drive lights part of each row's time), and the
     snapshot picture exists with red in it."""
     record, snapshot = tmp_path / "run.npz", tmp_path / "panel.png"
     sim, pty = start_board(tmp_path, "--record", str(record), "--snapshot", str(snapshot))
     try:
-        r = subprocess.run(CLI + ["stream", "--port", pty, "--layout", str(LAYOUT), "--timeout", "30", "--keep",
-                                  "pattern:solid:FF0000"], capture_output=True, text=True, timeout=300)
-        assert r.returncode == 0, r.stderr
+        # two reds: `--keep` ends once the board has taken the frame, at a refresh's start, and the
+        # pins show it only when that refresh is over; the second frame is taken at a later
+        # refresh's start, so the first one's refresh is over (recorded) whatever the machine's load
+        for red in ("FF0000", "F00000"):
+            r = subprocess.run(CLI + ["stream", "--port", pty, "--layout", str(LAYOUT), "--timeout", "30", "--keep",
+                                      f"pattern:solid:{red}"], capture_output=True, text=True, timeout=300)
+            assert r.returncode == 0, r.stderr
     finally:
         sim.send_signal(signal.SIGINT)
         _, err = sim.communicate(timeout=120)

@@ -162,6 +162,24 @@ def test_keep_leaves_the_last_frame():
         runner.close()
 
 
+def test_a_frame_counts_as_shown_only_when_the_device_shows_its_crc_too():
+    """Frame ids start again with every session: a device still showing an earlier session's frame
+    1 reports shown_frame_id 1 with that frame's CRC, which is not this session's frame 1."""
+    s, runner = sim_session()
+    try:
+        stream(s, frames(1, seed=3))
+        assert s.frames_shown == 1
+        f = s._frames[1]
+        f.state = "acked"  # as if it had not been seen on the LEDs yet
+        s._shown(1, f.crc ^ 0x5A5A5A5A, latency=False)  # another frame 1: not this one
+        assert s.frames_shown == 1 and f.state == "acked"
+        s._shown(1, f.crc, latency=False)
+        assert s.frames_shown == 2 and f.state == "shown"
+    finally:
+        s.close()
+        runner.close()
+
+
 def test_brightness_is_set_and_comes_back_after_a_reconnect():
     runner = SimRunner(str(HEX256), LinkConfig(baud=2_000_000)).start()
 

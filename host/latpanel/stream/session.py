@@ -87,10 +87,11 @@ class DeviceGone(Exception):
 
 
 class _Frame:
-    __slots__ = ("frame_id", "first_seq", "t_sent", "keepalive", "state")
+    __slots__ = ("frame_id", "first_seq", "t_sent", "keepalive", "state", "crc")
 
-    def __init__(self, frame_id, first_seq, t_sent, keepalive):
+    def __init__(self, frame_id, first_seq, t_sent, keepalive, crc):
         self.frame_id, self.first_seq, self.t_sent, self.keepalive = frame_id, first_seq, t_sent, keepalive
+        self.crc = crc  # PRESENT's frame_crc
         self.state = "sent"  # -> acked | naked; acked -> shown
 
 
@@ -336,12 +337,12 @@ class Session:
         old = self._frames.pop(fid, None)
         del old
         first = self._seq
-        out = b"".join(wire(m, self._next_seq()) for m in
-                       frame_packets(fid, cells, self.fmt, self.info.max_payload))
+        packets = frame_packets(fid, cells, self.fmt, self.info.max_payload)
+        out = b"".join(wire(m, self._next_seq()) for m in packets)
         self._starts.append(first)
         self.max_in_flight = max(self.max_in_flight, len(self._starts))
         t = self.clock()
-        self._frames[fid] = _Frame(fid, first, t, keepalive)
+        self._frames[fid] = _Frame(fid, first, t, keepalive, packets[-1].frame_crc)  # the last is PRESENT
         if len(self._frames) > 4096:  # forget the oldest (resolved long ago, or lost)
             for k in list(self._frames)[:1024]:
                 del self._frames[k]
@@ -411,18 +412,21 @@ class Session:
                     self.frames_naked += 1
             elif isinstance(msg, Credit):
                 self._reference(self._unwrap(msg.last_seq), msg.credits)
-                self._shown(msg.shown_frame_id, latency=True)
+                self._shown(msg.shown_frame_id, msg.shown_frame_crc, latency=True)
             elif isinstance(msg, Stats):
                 self.last_stats = msg
                 if self._stats_asked:
                     self._reference(self._stats_asked.popleft(), msg.credits)
-                self._shown(msg.shown_frame_id, latency=False)
+                self._shown(msg.shown_frame_id, msg.shown_frame_crc, latency=False)
             elif isinstance(msg, Info):
                 self.info = msg  # a HELLO answered late
 
-    def _shown(self, fid: int, latency: bool) -> None:
+    def _shown(self, fid: int, crc: int, latency: bool) -> None:
+        """The device shows frame fid with frame CRC crc. Both must be this session's frame's:
+        ids start again with every session, so the frame a device still shows from an earlier
+        one can carry the id of a frame of this one (`--keep` would end before its frame is up)."""
         f = self._frames.get(fid)
-        if f is None or f.state != "acked":
+        if f is None or f.state != "acked" or f.crc != crc:
             return
         f.state = "shown"
         self.frames_shown += 1
