@@ -188,14 +188,27 @@ class Machine:
             self._stale.add(self._writing)
             return
         if model is not None:
-            self._stale.discard(model)
-            t = self._next_at[model] = model.next_event()
-            c = self._change_at[model] = model.next_change()
-            if c is not None and c < self._due_ps:
-                self._due_ps = c
-        else:
-            self._stale.update(self.models)
-            t = self.next_event_ps()
+            self._ask_now(model)
+            return
+        self._stale.update(self.models)
+        t = self.next_event_ps()
+        if t is not None and t < self._horizon_ps:
+            self._horizon_ps = t
+            self._set_limit()
+
+    def _ask(self, model: Peripheral) -> tuple[int | None, int | None]:
+        """The model's next event and next change, kept (it is no longer stale)."""
+        self._stale.discard(model)
+        t = self._next_at[model] = model.next_event()
+        c = self._change_at[model] = model.next_change()
+        return t, c
+
+    def _ask_now(self, model: Peripheral) -> None:
+        """Asked again in the middle of a run: a change or an event it now has sooner than the
+        others' moves the delivery or the run's end forward."""
+        t, c = self._ask(model)
+        if c is not None and c < self._due_ps:
+            self._due_ps = c
         if t is not None and t < self._horizon_ps:
             self._horizon_ps = t
             self._set_limit()
@@ -408,15 +421,7 @@ class Machine:
             self._set_limit()
         if model is self.flash_if:
             self.counter.flash_timing(model.acr)  # wait states, prefetch, cache of the next fetches
-        # the write may have scheduled something sooner than this slice's end
-        self._stale.discard(model)
-        t = self._next_at[model] = model.next_event()
-        c = self._change_at[model] = model.next_change()
-        if c is not None and c < self._due_ps:
-            self._due_ps = c
-        if t is not None and t < self._horizon_ps:
-            self._horizon_ps = t
-            self._set_limit()
+        self._ask_now(model)  # the write may have scheduled something sooner than this slice's end
 
     def _on_flash_store(self, uc, access, address: int, size: int, value: int, _user) -> bool:
         """A store into the flash (or its alias). Unicorn completes the instruction (with its
@@ -565,10 +570,8 @@ class Machine:
         Models are asked again only when stale: after an access, a delivery, a reschedule, a
         clock change. A read is taken not to bring a model's changes forward (it clears flags)."""
         if self._stale:
-            for model in self._stale:
-                self._next_at[model] = model.next_event()
-                self._change_at[model] = model.next_change()
-            self._stale.clear()
+            for model in list(self._stale):
+                self._ask(model)
             self._due_ps = self._earliest_change()
         times = [t for t in self._next_at.values() if t is not None]
         return min(times) if times else None
@@ -586,15 +589,13 @@ class Machine:
         quiet = [m for m, c in self._change_at.items() if c is not None and c <= now and not m.traces_pins]
         for model in quiet:
             model.advance(now)
-            self._next_at[model] = model.next_event()
-            self._change_at[model] = model.next_change()
+            self._ask(model)
         if quiet:
             self._due_ps = self._earliest_change()
         while self._due_ps <= now:
             model, t = min(((m, c) for m, c in self._change_at.items() if c is not None), key=lambda mc: mc[1])
             model.advance(t)
-            self._next_at[model] = model.next_event()
-            c = self._change_at[model] = model.next_change()
+            _, c = self._ask(model)
             # a model brought to its change has it behind it: one still due then is a model's bug
             assert c is None or c > t, f"{model.name}: next_change() {c} after advance({t})"
             if model is self.clocks:  # an oscillator became ready: the clock tree may differ

@@ -97,7 +97,7 @@ class Gpio(Peripheral):
         return self._outputs
 
     def _idr(self) -> int:
-        outputs = self._output_pins()  # they read back their ODR bit (the common case: no walk)
+        outputs = self._output_pins()  # they read back their ODR bit; only the others are walked
         idr = self.odr & outputs
         for pin in range(16):
             if outputs >> pin & 1:

@@ -84,10 +84,14 @@ class GeneralPurposeTimer(Peripheral):
     def _preloaded(self, i: int) -> bool:
         return bool((self.ccmr[i >> 1] >> (8 * (i & 1) + 3)) & 1)
 
+    def _to_overflow(self) -> int:
+        """CK_CNT increments to the next overflow (CNT past ARR)."""
+        return (self._arr - self._cnt) % (self._mask + 1) + 1
+
     def _next(self) -> tuple[int, bool]:
         """CK_CNT increments to the next overflow or compare match, and whether it is the overflow."""
         m = self._mask + 1
-        j_overflow = (self._arr - self._cnt) % m + 1
+        j_overflow = self._to_overflow()
         j = j_overflow
         for i in range(4):
             if self._is_output(i):
@@ -136,7 +140,7 @@ class GeneralPurposeTimer(Peripheral):
             return None
         if self.dier & 0x5E or self.cr1 & CR1_UDIS:  # CCxIE, TIE; UDIS: judged change by change
             return self.next_change()
-        return self._time_of(self._event_tick((self._arr - self._cnt) % (self._mask + 1) + 1))
+        return self._time_of(self._event_tick(self._to_overflow()))
 
     def _update_event(self, by_counter: bool) -> None:
         if self.cr1 & CR1_UDIS:
@@ -193,8 +197,8 @@ class GeneralPurposeTimer(Peripheral):
             return self._cnt
         if reg in CCR_OFFSETS:
             return self.ccr[CCR_OFFSETS.index(reg)]
-        return {0x00: self.cr1, 0x04: self.cr2, 0x08: self.smcr, 0x0C: self.dier, 0x10: self.sr,
-                0x18: self.ccmr[0], 0x1C: self.ccmr[1], 0x20: self.ccer, 0x24: self._cnt,
+        return {0x04: self.cr2, 0x08: self.smcr, 0x0C: self.dier,
+                0x18: self.ccmr[0], 0x1C: self.ccmr[1], 0x20: self.ccer,
                 0x28: self.psc, 0x2C: self.arr, 0x48: self.dcr, 0x4C: self.dmar, 0x50: self.or_}.get(reg, 0)
 
     def read(self, offset: int, size: int) -> int:
