@@ -39,19 +39,29 @@ class CounterFields(ctypes.Structure):
                 ("probes", Probe * PROBES)]
 
 
+_library = None  # loaded once per process
+
+
 def library():
     from ..cbuild import shared_library
     from ..resources import installed
 
+    from .native import sources
+
+    global _library
+    if _library is not None:
+        return _library
     here = Path(__file__).resolve().parent
-    lib = ctypes.CDLL(str(shared_library("lpemu", [here / "block_counter.c"], [here], {},
-                                         what="the emulator's block counter", strict=not installed())))
+    lib = ctypes.CDLL(str(shared_library("lpemu", [here / "block_counter.c", *sources()], [here], {},
+                                         what="the emulator's C part (block counter, peripheral models)",
+                                         strict=not installed())))
     lib.lp_counter_bytes.restype = U64
     lib.lp_decode_table_bytes.restype = U64
     lib.lp_counter_measure.argtypes = [ctypes.c_void_p, U64, ctypes.c_uint32, ctypes.POINTER(U64)]
     lib.lp_counter_measure.restype = U64
     if lib.lp_counter_bytes() != ctypes.sizeof(CounterFields):
         raise RuntimeError("block_counter.c and latpanel.emu.counter disagree on the counter's layout")
+    _library = lib
     return lib
 
 

@@ -54,6 +54,7 @@ from unicorn.arm_const import (UC_ARM_REG_BASEPRI, UC_ARM_REG_CONTROL, UC_ARM_RE
 
 from .bus import Irq, Peripheral
 from .counter import BlockCounter
+from .native import NativeModels, NativePeripheral
 from .registers import RegisterBank
 from .trace import Trace
 
@@ -75,31 +76,54 @@ class Fault(Exception):
     the message names the address and the PC."""
 
 
+def _shared(name: str) -> property:
+    """A field of the time the machine shares with the C models (native.h's lp_native_shared)."""
+    return property(lambda self: getattr(self._shared, name), lambda self, value: setattr(self._shared, name, value))
+
+
 class Machine:
     """The chip. `models` are the peripheral models (Peripheral subclasses) mapped at their base;
     `core` the core peripherals (NVIC, SCB, SysTick) as one model at 0xE000E000; the machine owns
-    flash, RAM, the CPU and time. `clocks` is the RCC model (what sets SYSCLK)."""
+    flash, RAM, the CPU and time. `clocks` is the RCC model (what sets SYSCLK). The models written
+    in C (latpanel.emu.native) are `native`: the CPU's accesses to them go from Unicorn into C."""
+
+    # time, kept where the C models see it
+    now_ps = _shared("now_ps")
+    _counted = _shared("counted")  # cycle count that now_ps includes
+    _cycle_ps = _shared("cycle_ps")
+    _horizon_ps = _shared("horizon_ps")  # the run ends here
+    _due_ps = _shared("py_due_ps")  # at or before the earliest next_change() of the Python models
 
     def __init__(self) -> None:
-        self.now_ps = 0
         self.trace = Trace()
         self.flash = (ctypes.c_ubyte * FLASH_SIZE)()
         ctypes.memset(self.flash, 0xFF, FLASH_SIZE)
         self._flash_view = memoryview(self.flash).cast("B")
+        self.sram = (ctypes.c_ubyte * SRAM_SIZE)()
+        self.counter = BlockCounter(self.flash, FLASH_SIZE, self.sram, SRAM_SIZE)
+        self._counter = self.counter.fields
+        from .counter import CounterFields
+        here = ctypes.addressof(self._counter)
+        self.native = NativeModels(self, cycles=here + CounterFields.cycles.offset,
+                                   limit=here + CounterFields.limit.offset, sram=self.sram, flash=self.flash)
+        self._shared = self.native.fields
+        self._catch_up_callback = self.native.set_catch_up(self._catch_up_from_c)
+        self._native_models: list[NativePeripheral] = []
+        self._io_mapped = False
+        self.now_ps = 0
         self.uc = Uc(UC_ARCH_ARM, UC_MODE_THUMB | UC_MODE_MCLASS)
         self.uc.ctl_set_cpu_model(UC_CPU_ARM_CORTEX_M4)
         for base in (FLASH_BASE, 0):
             self.uc.mem_map_ptr(base, FLASH_SIZE, UC_PROT_READ | UC_PROT_EXEC, ctypes.addressof(self.flash))
-        self.sram = (ctypes.c_ubyte * SRAM_SIZE)()
         self.uc.mem_map_ptr(SRAM_BASE, SRAM_SIZE, UC_PROT_ALL, ctypes.addressof(self.sram))
         self.uc.mem_map(CCM_BASE, CCM_SIZE, UC_PROT_ALL & ~UC_PROT_EXEC)  # CCM: data only (RM0090 2.3.1)
         self.uc.mem_map(SYSMEM_BASE, SYSMEM_SIZE, UC_PROT_READ)
-        self.models: list[Peripheral] = []
+        self.models: list[Peripheral] = []  # the Python models
         # each model's next_event(), asked again only after something may have changed it: an
         # access to the model, its events being delivered, a reschedule() or a clock change
         self._next_at: dict[Peripheral, int | None] = {}
         self._change_at: dict[Peripheral, int | None] = {}  # and its next_change()
-        self._due_ps = 0  # at or before the earliest next_change(): the models to bring up first
+        self._due_ps = 0  # the Python models to bring up first
         self._stale: set[Peripheral] = set()
         self._writing: Peripheral | None = None  # the model whose register write is running
         self._by_page: dict[int, Peripheral] = {}
@@ -111,6 +135,7 @@ class Machine:
         self.on_flash_change = None  # on_flash_change(offset, size): e.g. the flash file's write-through
         self._cycle_ps = PS_PER_S // 16_000_000
         self._horizon_ps = 0
+        self._counted = 0
         self._reset_requested = False
         self._pending_stores: list = []
         self._cpu_fault: str | None = None
@@ -127,11 +152,7 @@ class Machine:
         self.sleeping = False
         self.sleep_ps = 0  # emulated time the CPU slept (WFI)
         self._active: list[tuple[int, int]] = []  # (exception number, EXC_RETURN) of active exceptions
-        self.uc.mmio_map(PERIPH_BASE, PERIPH_SIZE, self._mmio_read, PERIPH_BASE, self._mmio_write, PERIPH_BASE)
         self.uc.mmio_map(PPB_BASE, PPB_SIZE, self._mmio_read, PPB_BASE, self._mmio_write, PPB_BASE)
-        self.counter = BlockCounter(self.flash, FLASH_SIZE, self.sram, SRAM_SIZE)
-        self._counter = self.counter.fields
-        self._counted = 0  # cycle count that now_ps includes
         self.counter.install(self.uc)
         self.uc.hook_add(UC_HOOK_INTR, self._on_interrupt)
         uc = self.uc
@@ -152,14 +173,70 @@ class Machine:
     # ---- wiring
 
     def add(self, model: Peripheral) -> Peripheral:
-        """Map a model at its base (its size in 1 KB pages; models never share a page)."""
+        """Map a model at its base (its size in 1 KB pages; models never share a page). The
+        peripheral space is mapped at the first reset or run: no model is added after that."""
+        if self._io_mapped and PERIPH_BASE <= model.base < PERIPH_BASE + PERIPH_SIZE:
+            raise RuntimeError(f"{model.name}: added after the peripheral space was mapped")
         for page in range(model.base >> 10, (model.base + model.size + 1023) >> 10):
             if page in self._by_page:
                 raise ValueError(f"{model.name} overlaps {self._by_page[page].name}")
             self._by_page[page] = model
+        if isinstance(model, NativePeripheral):
+            self._native_models.append(model)  # its time is the C models' own (native_bus.c)
+            return model
         self.models.append(model)
         self._stale.add(model)
         return model
+
+    def _map_io(self) -> None:
+        """The peripheral space: each C model's pages to its callbacks in C, the rest (Python
+        models, reserved space) to the machine's."""
+        if self._io_mapped:
+            return
+        self._io_mapped = True
+        from unicorn.unicorn_py3.unicorn import uclib
+
+        lib = self.native.lib
+        read_fn = ctypes.cast(lib.lp_mmio_read, ctypes.c_void_p)
+        write_fn = ctypes.cast(lib.lp_mmio_write, ctypes.c_void_p)
+        at = PERIPH_BASE
+        end = PERIPH_BASE + PERIPH_SIZE
+        for model in sorted(self._native_models, key=lambda m: m.base):
+            if model.base > at:
+                self.uc.mmio_map(at, model.base - at, self._mmio_read, at, self._mmio_write, at)
+            user = ctypes.c_void_p(lib.lp_native_mmio_context(self.native.ptr, model.model))
+            status = uclib.uc_mmio_map(self.uc._uch, model.base, model.size, read_fn, user, write_fn, user)
+            if status != 0:
+                raise RuntimeError(f"{model.name}: cannot map its registers (unicorn error {status})")
+            at = model.base + model.size
+        if at < end:
+            self.uc.mmio_map(at, end - at, self._mmio_read, at, self._mmio_write, at)
+
+    # ---- the C models' calls
+
+    def _catch_up_from_c(self) -> None:
+        """An access to a C model found a Python model's change or the run's end due: everyone's
+        changes up to now first, as before any access."""
+        self._deliver_events()
+
+    def callback_failed(self, exc: BaseException) -> None:
+        """A Python callback from C raised: the run stops with it."""
+        if self._cpu_fault is None:
+            self._cpu_fault = str(exc) if isinstance(exc, Fault) else f"{type(exc).__name__}: {exc}"
+        self.stop_soon()
+        self.uc.emu_stop()
+
+    def native_fault(self, message: str) -> None:
+        """A C model met what it does not model."""
+        if self._cpu_fault is None:
+            self._cpu_fault = message
+        self.stop_soon()
+        self.uc.emu_stop()
+
+    def _clocks_to_native(self) -> None:
+        c = self.clocks
+        if c is not None:
+            self._shared.apb1_timer_hz, self._shared.pclk2_hz = c.apb1_timer_hz(), c.pclk2_hz()
 
     def attach_core(self, core) -> None:
         """The System Control Space model (core_peripherals.CorePeripherals)."""
@@ -344,7 +421,8 @@ class Machine:
         """Before an access: the changes due before it (a timer's compare on a pin, the end of a
         DMA burst, or an event in the block that ran past the slice's end) happen first, so the
         pin trace stays in time order."""
-        if self.now_ps >= self._due_ps or self.now_ps >= self._horizon_ps:
+        now = self.now_ps
+        if now >= self._due_ps or now >= self._horizon_ps or now >= self._shared.native_due_ps:
             self._deliver_events()
 
     def _mmio_read(self, uc, offset: int, size: int, base: int) -> int:
@@ -416,6 +494,7 @@ class Machine:
             return
         if self.clocks is not None and model is self.clocks:
             self.set_sysclk(self.clocks.sysclk_hz())  # a clock switch: the next instructions' time
+            self._clocks_to_native()
             self._stale.update(self.models)  # and every clocked model's next event
             self._due_ps = 0
             self._set_limit()
@@ -542,11 +621,15 @@ class Machine:
     def reset(self) -> None:
         """A system reset (power-on or SYSRESETREQ/IWDG): every model to its reset state, the CPU
         from the vector table at 0 (MSP from word 0, PC from word 1); RAM keeps its contents."""
+        self._map_io()
         for model in self.models:
             model.reset()
         self._stale.update(self.models)
         if self.clocks is not None:
             self.set_sysclk(self.clocks.sysclk_hz())  # the reset clock (HSI)
+            self._clocks_to_native()
+        for model in self._native_models:
+            model.reset()
         self._active.clear()
         self.counter.reset()
         if self.flash_if is not None:
@@ -574,6 +657,9 @@ class Machine:
                 self._ask(model)
             self._due_ps = self._earliest_change()
         times = [t for t in self._next_at.values() if t is not None]
+        native = self.native.next_event()
+        if native is not None:
+            times.append(native)
         return min(times) if times else None
 
     def _earliest_change(self) -> int:
@@ -592,16 +678,28 @@ class Machine:
             self._ask(model)
         if quiet:
             self._due_ps = self._earliest_change()
-        while self._due_ps <= now:
+        shared, lib = self._shared, self.native.lib
+        while True:
+            due = self._due_ps
+            if shared.native_due_ps <= min(now, due):  # the C models' changes before the next Python one
+                upto = min(now, due)
+                lib.lp_native_deliver(self.native.ptr, upto)
+                if shared.native_due_ps <= upto:
+                    raise Fault(self.native.take_fault() or "a C model's change was not delivered")
+                continue
+            if due > now:
+                break
             model, t = min(((m, c) for m, c in self._change_at.items() if c is not None), key=lambda mc: mc[1])
             model.advance(t)
             _, c = self._ask(model)
             # a model brought to its change has it behind it: one still due then is a model's bug
             assert c is None or c > t, f"{model.name}: next_change() {c} after advance({t})"
             if model is self.clocks:  # an oscillator became ready: the clock tree may differ
+                self._clocks_to_native()
                 self._stale.update(self.models)
                 self.next_event_ps()
             self._due_ps = self._earliest_change()
+        self.native.drain()
         self.delivered_ps = now  # every model's events up to here are out (pins included)
 
     def run_until(self, t_end_ps: int) -> None:
@@ -612,8 +710,10 @@ class Machine:
     def run_slice(self, t_limit_ps: int) -> None:
         """One stretch of execution up to the next event or t_limit_ps, then the events due, a
         reset if one was asked for, and the exception that is due."""
+        self._map_io()
         if self.clocks is not None:
             self.set_sysclk(self.clocks.sysclk_hz())  # SWS may have followed SW by itself
+            self._clocks_to_native()
         nxt = self.next_event_ps()
         self._horizon_ps = min(t_limit_ps, nxt) if nxt is not None else t_limit_ps
         if self._horizon_ps > self.now_ps and not self._stalled() and not self._asleep():

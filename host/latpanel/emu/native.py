@@ -1,0 +1,247 @@
+"""The peripheral models written in C (native.h says which and why), as the machine and the tests
+see them: `NativeModels`, the one lp_native of a machine (its shared fields in ctypes, the
+callbacks into Python, the pin trace drained into machine.trace), and `NativePeripheral`, the base
+of the register-level facades (stm32f4.Gpio, Tim2, Tim3, Spi1, Dma2) with the bus.Peripheral
+interface.
+
+In the machine (latpanel.emu.machine) the CPU's accesses to these models go from Unicorn straight
+into C (native_bus.c's MMIO callbacks); the facades there serve set-up and reset. On the tests'
+fake machine, which has no CPU, every access goes through the facade: time and clocks are copied
+from the fake machine before each call, and the trace is drained after it.
+"""
+from __future__ import annotations
+
+import ctypes
+from pathlib import Path
+
+from .bus import Peripheral
+
+NEVER = 2 ** 64 - 1
+GPIOA, GPIOB, GPIOC, TIM2, TIM3, SPI1, DMA2, MODELS = range(8)
+TRACE_ENTRIES, TRACE_BITS, FAULT_BYTES = 4096, 1 << 20, 240
+PIN, SHIFT = 0, 1
+U64, U32 = ctypes.c_uint64, ctypes.c_uint32
+IRQ_FN = ctypes.CFUNCTYPE(None, ctypes.c_int, ctypes.c_int)
+VOID_FN = ctypes.CFUNCTYPE(None)
+RX_ATTACH_FN = ctypes.CFUNCTYPE(None, ctypes.c_int, ctypes.c_int)
+SOURCES = ("native_bus.c", "native_gpio.c", "native_tim.c", "native_spi.c", "native_dma.c")
+
+
+class TraceEntry(ctypes.Structure):
+    _fields_ = [("t_ps", U64), ("ps_per_bit", U64), ("kind", U32), ("port", U32), ("pin", U32),
+                ("level", U32), ("offset", U32), ("nbits", U32)]
+
+
+class Shared(ctypes.Structure):
+    """lp_native_shared (native.h)."""
+    _fields_ = [("now_ps", U64), ("counted", U64), ("cycle_ps", U64), ("horizon_ps", U64),
+                ("py_due_ps", U64), ("native_due_ps", U64), ("native_event_ps", U64),
+                ("cycles", ctypes.c_void_p), ("limit", ctypes.c_void_p),
+                ("apb1_timer_hz", U64), ("pclk2_hz", U64),
+                ("sram", ctypes.c_void_p), ("sram_base", U64), ("sram_size", U64),
+                ("flash", ctypes.c_void_p), ("flash_base", U64), ("flash_size", U64),
+                ("irq", IRQ_FN), ("catch_up", VOID_FN), ("trace_full", VOID_FN), ("fault", VOID_FN),
+                ("rx_attach", RX_ATTACH_FN),
+                ("trace_count", U64), ("trace_bits", U64), ("trace_lost", U64),
+                ("trace", TraceEntry * TRACE_ENTRIES), ("bits", ctypes.c_uint8 * TRACE_BITS),
+                ("fault_message", ctypes.c_char * FAULT_BYTES), ("accesses", U64)]
+
+
+def library():
+    """The emulator's C library (block_counter.c and the models, one build)."""
+    from .counter import library as lpemu
+    lib = lpemu()
+    if getattr(lib, "_native_ready", False):
+        return lib
+    p = ctypes.c_void_p
+    for name, args, res in (("lp_native_bytes", [], U64), ("lp_native_shared_bytes", [], U64),
+                            ("lp_native_init", [p], None), ("lp_native_reset", [p, ctypes.c_int], None),
+                            ("lp_native_read", [p, ctypes.c_int, U32, U32], U32),
+                            ("lp_native_write", [p, ctypes.c_int, U32, U32, U32], None),
+                            ("lp_native_advance_model", [p, ctypes.c_int, U64], None),
+                            ("lp_native_next_change", [p, ctypes.c_int], U64),
+                            ("lp_native_next_event", [p, ctypes.c_int], U64),
+                            ("lp_native_deliver", [p, U64], None), ("lp_native_schedule", [p], None),
+                            ("lp_native_mmio_context", [p, ctypes.c_int], ctypes.c_void_p),
+                            ("lp_gpio_connect_timer", [p, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int,
+                                                       ctypes.c_int], None),
+                            ("lp_gpio_drive", [p, ctypes.c_int, ctypes.c_int, ctypes.c_int], None),
+                            ("lp_tim_channel_level", [p, ctypes.c_int, ctypes.c_int], ctypes.c_int),
+                            ("lp_spi_frame_end", [p], U64),
+                            ("lp_native_dma_rx", [p, ctypes.c_int, U32], ctypes.c_int),
+                            ("lp_dma_rx_interrupts", [p, ctypes.c_int], ctypes.c_int)):
+        fn = getattr(lib, name)
+        fn.argtypes, fn.restype = args, res
+    if lib.lp_native_shared_bytes() != ctypes.sizeof(Shared):
+        raise RuntimeError("native.h and latpanel.emu.native disagree on the shared fields' layout")
+    lib._native_ready = True
+    return lib
+
+
+def sources() -> list[Path]:
+    here = Path(__file__).resolve().parent
+    return [here / name for name in SOURCES]
+
+
+def _time(t: int) -> int | None:
+    return None if t == NEVER else t
+
+
+class NativeModels:
+    """One lp_native: the C models of a machine. `machine` is the machine (latpanel.emu.machine,
+    which passes its counter's cycles and limit and its memory) or a fake one (the tests: no CPU,
+    time and clocks taken from it before every call)."""
+
+    def __init__(self, machine, *, cycles=None, limit=None, sram=None, flash=None) -> None:
+        from .machine import FLASH_BASE, SRAM_BASE, Fault
+
+        self._fault_type = Fault
+        self.lib = library()
+        self.machine = machine
+        self._buffer = (ctypes.c_ubyte * self.lib.lp_native_bytes())()
+        self.ptr = ctypes.addressof(self._buffer)
+        self.lib.lp_native_init(self.ptr)
+        self.fields = f = Shared.from_address(self.ptr)
+        self.fake = cycles is None
+        if sram is None:  # the fake machine's bytearrays
+            sram = (ctypes.c_ubyte * len(machine.sram)).from_buffer(machine.sram)
+            flash = (ctypes.c_ubyte * len(machine.flash)).from_buffer(machine.flash)
+        self._memory = (sram, flash)
+        f.sram, f.sram_base, f.sram_size = ctypes.addressof(sram), SRAM_BASE, ctypes.sizeof(sram)
+        f.flash, f.flash_base, f.flash_size = ctypes.addressof(flash), FLASH_BASE, ctypes.sizeof(flash)
+        if cycles is not None:
+            f.cycles, f.limit = cycles, limit
+        self._bits = memoryview(f.bits).cast("B")
+        self.on_rx_attach = None  # the DMA2 facade's: (stream, attached), see usart_connected
+        # kept here: ctypes frees a callback whose object is gone
+        self._callbacks = (IRQ_FN(self._irq), VOID_FN(self._trace_full), VOID_FN(self._fault),
+                           RX_ATTACH_FN(self._rx_attach))
+        f.irq, f.trace_full, f.fault = self._callbacks[:3]
+        self._error = None  # an exception raised in a callback from C, raised again after the call
+
+    # ---- callbacks from C (an exception cannot cross C: kept, raised after the call)
+
+    def _guard(self, fn, *args) -> None:
+        try:
+            fn(*args)
+        except BaseException as exc:  # noqa: BLE001
+            if self.fake:
+                if self._error is None:
+                    self._error = exc
+            else:
+                self.machine.callback_failed(exc)
+
+    def _irq(self, number: int, level: int) -> None:
+        self._guard(lambda: self.machine.irq(number).set(bool(level)))
+
+    def _trace_full(self) -> None:
+        self._guard(self.drain)
+
+    def _fault(self) -> None:
+        if not self.fake:  # the fake machine's call() raises it
+            self._guard(self.machine.native_fault, self.take_fault())
+
+    def _rx_attach(self, stream: int, attached: int) -> None:
+        if self.on_rx_attach is not None:
+            self._guard(self.on_rx_attach, stream, bool(attached))
+
+    def usart_connected(self, on_rx_attach) -> None:
+        """The chip has a USART1 for DMA2's USART1_RX streams: on_rx_attach(stream, attached) when
+        one starts or stops (without, such a stream is a configuration no model covers)."""
+        self.on_rx_attach = on_rx_attach
+        self.fields.rx_attach = self._callbacks[3]
+
+    def set_catch_up(self, fn):
+        """The machine's catch-up (native.h); returns the callback object, which must be kept."""
+        callback = VOID_FN(lambda: self._guard(fn))
+        self.fields.catch_up = callback
+        return callback
+
+    def take_fault(self) -> str | None:
+        """The fault a model reported, once."""
+        f = self.fields
+        if not f.fault_message:
+            return None
+        message = f.fault_message.decode(errors="replace")
+        f.fault_message = b""
+        return message
+
+    # ---- calls into C
+
+    def call(self, fn, *args):
+        """fn(lp_native, *args) for a facade: on a fake machine with its time and clocks first and
+        its trace drained after; a fault a model reported, or an exception in a callback, raised."""
+        m, f = self.machine, self.fields
+        if self.fake:
+            f.now_ps = m.now_ps
+            clocks = m.clocks
+            if clocks is not None:
+                f.apb1_timer_hz, f.pclk2_hz = clocks.apb1_timer_hz(), clocks.pclk2_hz()
+        result = fn(self.ptr, *args)
+        if self.fake:
+            self.drain()
+            fault = self.take_fault()
+            if fault is not None:
+                raise self._fault_type(fault)
+        if self._error is not None:
+            error, self._error = self._error, None
+            raise error
+        return result
+
+    def drain(self) -> None:
+        """The buffered pin trace into machine.trace, in the order the models made it."""
+        f = self.fields
+        n = f.trace_count
+        if not n:
+            return
+        trace, bits = self.machine.trace, self._bits
+        f.trace_count = f.trace_bits = 0  # before the consumers run: a callback may not come back here
+        for i in range(n):
+            e = f.trace[i]
+            if e.kind == PIN:
+                trace.pin("ABC"[e.port], e.pin, e.level, e.t_ps)
+            else:
+                trace.shift(bytes(bits[e.offset:e.offset + e.nbits]), e.t_ps, e.ps_per_bit)
+
+    def next_event(self) -> int | None:
+        return _time(self.fields.native_event_ps)
+
+    def next_change(self) -> int | None:
+        return _time(self.fields.native_due_ps)
+
+
+def native_of(machine) -> NativeModels:
+    """The machine's C models (a fake machine gets its own on first use)."""
+    models = getattr(machine, "native", None)
+    if models is None:
+        models = machine.native = NativeModels(machine)
+    return models
+
+
+class NativePeripheral(Peripheral):
+    """A register block modelled in C: `model` is its number in native.h."""
+
+    model = -1
+
+    def __init__(self, machine) -> None:
+        self.native = native_of(machine)
+        self.lib = self.native.lib
+        super().__init__(machine)
+
+    def reset(self) -> None:
+        self.native.call(self.lib.lp_native_reset, self.model)
+
+    def read(self, offset: int, size: int) -> int:
+        return self.native.call(self.lib.lp_native_read, self.model, offset, size)
+
+    def write(self, offset: int, size: int, value: int) -> None:
+        self.native.call(self.lib.lp_native_write, self.model, offset, size, value)
+
+    def advance(self, now_ps: int) -> None:
+        self.native.call(self.lib.lp_native_advance_model, self.model, now_ps)
+
+    def next_event(self) -> int | None:
+        return _time(self.lib.lp_native_next_event(self.native.ptr, self.model))
+
+    def next_change(self) -> int | None:
+        return _time(self.lib.lp_native_next_change(self.native.ptr, self.model))
