@@ -16,6 +16,7 @@ pytest.importorskip("unicorn")
 
 from latpanel.emu.core_peripherals import CorePeripherals  # noqa: E402
 from latpanel.emu.machine import Machine  # noqa: E402
+from unicorn.arm_const import UC_ARM_REG_IPSR  # noqa: E402
 
 HERE = Path(__file__).resolve().parent / "emu"
 FIELDS = ("magic systicks o0 o1 o2 o3 o4 o5 o6 o7 order_n nested_seen sp_restored r4_kept resets done "
@@ -44,14 +45,16 @@ def boot(program: bytes, monkeypatch=None, entries=None) -> Machine:
     m = Machine()
     m.attach_core(CorePeripherals(m))
     m.load_flash(0, program)
-    if entries is not None:
-        real = Machine._enter
+    if entries is not None:  # every exception entry: (its number, as IPSR then has it; the time)
+        real = Machine.take_pending
 
-        def enter(self, number):
-            entries.append((number, self.now_ps))
-            real(self, number)
+        def take_pending(self):
+            entered = real(self)
+            if entered:
+                entries.append((self.uc.reg_read(UC_ARM_REG_IPSR), self.now_ps))
+            return entered
 
-        monkeypatch.setattr(Machine, "_enter", enter)
+        monkeypatch.setattr(Machine, "take_pending", take_pending)
     m.reset()
     return m
 

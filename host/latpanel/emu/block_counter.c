@@ -516,6 +516,21 @@ void lp_counter_jumped(lp_block_counter *c)
     c->block_size = 0;
 }
 
+/* The machine (native_cpu.c) moved the PC to an exception's handler, or back to the context now active. */
+void lp_counter_enter(lp_block_counter *c, uint64_t exception)
+{
+    c->exception = exception;
+    lp_counter_jumped(c);
+}
+
+/* Cycles the machine spends itself (exception entry and return), charged to `exception`. */
+void lp_counter_charge(lp_block_counter *c, uint64_t cycles, uint64_t exception)
+{
+    const uint64_t x = exception < LP_EXCEPTIONS ? exception : LP_EXCEPTIONS - 1u;
+    c->cycles += cycles;
+    c->exception_cycles[x] += cycles;
+}
+
 /* A reset: thread mode, no call open, no credit; the counts go on. */
 void lp_counter_reset(lp_block_counter *c)
 {

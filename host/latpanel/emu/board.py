@@ -39,6 +39,7 @@ they come; an address change is judged (lit or not) with OE as it is after all o
 """
 from __future__ import annotations
 
+import ctypes
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -70,53 +71,60 @@ WIRING = Wiring(sck=("A", 5), mosi=("A", 7), lat=("B", 1), lat_active=1, oe=("B"
                 address=tuple(("C", k) for k in range(8)))
 
 
+BOARD_COUNTS = ("refreshes", "incomplete_refreshes", "pulses", "latches", "lit_ps", "latch_while_lit",
+                "address_while_lit", "unknown_address", "late_events", "last_refresh_ps", "now_ps")
+PENDING_BITS = 1 << 20  # two of the longest DMA burst (65535 bytes)
+ROLE_SCK, ROLE_MOSI, ROLE_LAT, ROLE_OE, ROLE_ADDRESS = 1, 2, 3, 4, 5
+REFRESH_FN = ctypes.CFUNCTYPE(None, ctypes.c_uint64)
+
+
 class PinBoard:
-    """The panel behind `trace`'s pins, wired as the layout file (or description) says."""
+    """The panel behind `trace`'s pins, wired as the layout file (or description) says. The
+    electronics are C (native_board.c); with `native` (the machine's C models) the board takes the
+    models' pin trace there directly, otherwise it subscribes to `trace` (a test's own trace)."""
 
     def __init__(self, layout: str | os.PathLike | BoardDescription, trace: Trace,
-                 wiring: Wiring = WIRING) -> None:
+                 wiring: Wiring = WIRING, native=None) -> None:
+        from .native import library
+
         self.board = layout if isinstance(layout, BoardDescription) else board_from_layout(str(layout))
         b = self.board
         self.wiring = wiring
-        self._row_of_address = [int(r) for r in b.row_of_address]
+        self.lib = lib = library()
         target = b.target.reshape(b.rows, b.row_bits)
         self._wired = target >= 0
         self._wired_target = target[self._wired]
-        self._roles = {wiring.sck: self._on_sck, wiring.mosi: self._on_mosi,
-                       wiring.lat: self._on_lat, wiring.oe: self._on_oe}
-        self._address_bit = {pin: k for k, pin in enumerate(wiring.address)}
         self._refresh_callbacks: list[Callable[[int, int], None]] = []
-
-        # electronics
-        self._now = 0
-        self._shift_reg = np.zeros(b.row_bits, dtype=np.int64)
-        self._latched = np.zeros(b.row_bits, dtype=np.int64)
-        self._pending: list[list] = []  # transfers not yet clocked in: [bits, t0, ps_per_bit, done]
-        self._sck, self._mosi = 0, 0
-        self._lat = 1 - wiring.lat_active
-        self._oe_level = 1 - wiring.oe_active
-        self._address_levels = 0  # what the address pins show now
-        self._address_pending = False  # they changed at self._now; taken when time moves on
-        self._address = 0
-        self._row = self._row_of_address[0] if self._row_of_address else -1
-        self._visit_start = 0
-        self._display_from: int | None = None
-
-        # the refresh in progress
+        # the arrays the C board works in (owned here)
+        self._row_of_address = np.ascontiguousarray(b.row_of_address, dtype=np.int32)
+        self._shift = np.zeros(b.row_bits, dtype=np.uint8)
+        self._latched = np.zeros(b.row_bits, dtype=np.uint8)
         self._lit = np.zeros((b.rows, b.row_bits), dtype=np.int64)
         self._full = np.zeros(b.rows, dtype=np.int64)
-        self._seen = np.zeros(b.rows, dtype=bool)
-        self._in_refresh = False
-        self._refresh_start = 0
-
-        # results
+        self._seen = np.zeros(b.rows, dtype=np.uint8)
+        self._pending_bits = np.zeros(PENDING_BITS, dtype=np.uint8)
         self._perceived = np.zeros((b.cells, b.channels), dtype=np.float64)
-        self._counts = dict(refreshes=0, incomplete_refreshes=0, pulses=0, latches=0, lit_ps=0,
-                            latch_while_lit=0, address_while_lit=0, unknown_address=0, late_events=0)
-        self._last_refresh_ps = 0
-
-        trace.on_pin(self._on_pin)
-        trace.on_shift(self._on_shift)
+        self._c = (ctypes.c_ubyte * lib.lp_board_bytes())()
+        self.ptr = ctypes.addressof(self._c)
+        self._on_end = REFRESH_FN(self._end_refresh)  # kept: C calls it
+        address = lambda a: a.ctypes.data_as(ctypes.c_void_p)  # noqa: E731
+        lib.lp_board_init(self.ptr, b.rows, b.row_bits, len(self._row_of_address), address(self._row_of_address),
+                          address(self._shift), address(self._latched), address(self._lit), address(self._full),
+                          address(self._seen), address(self._pending_bits), PENDING_BITS, wiring.lat_active,
+                          wiring.oe_active, ctypes.cast(self._on_end, ctypes.c_void_p))
+        ports = "ABC"
+        for (port, pin), role in ((wiring.sck, ROLE_SCK), (wiring.mosi, ROLE_MOSI), (wiring.lat, ROLE_LAT),
+                                  (wiring.oe, ROLE_OE)):
+            lib.lp_board_role(self.ptr, ports.index(port), pin, role)
+        for k, (port, pin) in enumerate(wiring.address):
+            lib.lp_board_role(self.ptr, ports.index(port), pin, ROLE_ADDRESS + k)
+        self._counts = (ctypes.c_uint64 * len(BOARD_COUNTS))()
+        self._error: BaseException | None = None
+        if native is not None:
+            native.attach_board(self)
+        else:
+            trace.on_pin(self._on_pin)
+            trace.on_shift(self._on_shift)
 
     # --- reading
     def perceived(self) -> np.ndarray:
@@ -130,14 +138,16 @@ class PinBoard:
     @property
     def latched(self) -> np.ndarray:
         """The drivers' latched bits, by chain index (0 nearest the data input)."""
-        return self._latched.astype(np.uint8)
+        return self._latched.copy()
 
     def stats(self) -> dict:
-        c = self._counts
+        self.lib.lp_board_counts(self.ptr, self._counts)
+        c = dict(zip(BOARD_COUNTS, (int(v) for v in self._counts)))
+        last = c.pop("last_refresh_ps")
+        now = c.pop("now_ps")
         violations = c["latch_while_lit"] + c["address_while_lit"] + c["unknown_address"]
-        last = self._last_refresh_ps
         return {**c, "violations": violations, "last_refresh_ps": last,
-                "refresh_hz": 1e12 / last if last else 0.0, "now_ps": self._now}
+                "refresh_hz": 1e12 / last if last else 0.0, "now_ps": now}
 
     def on_refresh(self, callback: Callable[[int, int], None]) -> None:
         """callback(refresh_index from 1, end time in ps) after each complete refresh; perceived()
@@ -147,140 +157,41 @@ class PinBoard:
     def settle(self, t_ps: int) -> None:
         """Everything before t_ps has been reported: take pending pin changes and integrate the
         light up to t_ps."""
-        self._advance(int(t_ps))
+        self.lib.lp_board_settle(self.ptr, int(t_ps))
+        self._raise()
 
-    # --- trace events
+    # --- trace events (a test's own trace)
     def _on_pin(self, port: str, pin: int, level: int, t_ps: int) -> None:
-        key = (port, pin)
-        handler = self._roles.get(key)
-        if handler is not None:
-            handler(1 if level else 0, self._advance(t_ps))
-            return
-        bit = self._address_bit.get(key)
-        if bit is not None:
-            self._advance(t_ps)
-            if level:
-                self._address_levels |= 1 << bit
-            else:
-                self._address_levels &= ~(1 << bit)
-            self._address_pending = True
+        self.lib.lp_board_pin(self.ptr, "ABC".index(port), pin, 1 if level else 0, int(t_ps))
+        self._raise()
 
     def _on_shift(self, bits: bytes, t0_ps: int, ps_per_bit: int) -> None:
-        t0 = int(t0_ps)
-        self._clock_in(t0)  # a transfer starts when the one before it is out
-        arr = np.frombuffer(bytes(bits), dtype=np.uint8) != 0
-        if arr.size:
-            self._pending.append([arr.astype(np.int64), t0, max(1, int(ps_per_bit)), 0])
+        data = bytes(bits)
+        self.lib.lp_board_shift(self.ptr, data, len(data), int(t0_ps), max(1, int(ps_per_bit)))
+        self._raise()
 
-    def _on_sck(self, level: int, t: int) -> None:
-        if level and not self._sck:  # a bit-banged chain: MOSI sampled at the rising edge
-            self._clock_in(t)
-            self._push(np.array([self._mosi], dtype=np.int64))
-        self._sck = level
+    def feed(self, native) -> None:
+        """The C models' buffered trace (native.py's drain)."""
+        self.lib.lp_board_feed(self.ptr, native.ptr)
+        self._raise()
 
-    def _on_mosi(self, level: int, t: int) -> None:
-        self._mosi = level
-
-    def _on_lat(self, level: int, t: int) -> None:
-        active = level == self.wiring.lat_active
-        if active and self._lat != level:
-            self._clock_in(t)
-            if self._oe_on():
-                self._counts["latch_while_lit"] += 1
-            self._latched = self._shift_reg.copy()
-            self._counts["latches"] += 1
-        self._lat = level
-
-    def _on_oe(self, level: int, t: int) -> None:
-        if level == self._oe_level:
-            return
-        self._oe_level = level
-        if self._oe_on():
-            self._counts["pulses"] += 1
-            if self._display_from is None:
-                self._display_from = t
-
-    # --- the model
-    def _oe_on(self) -> bool:
-        return self._oe_level == self.wiring.oe_active
-
-    def _advance(self, t: int) -> int:
-        """Brings the board to time t (integrating the light of [now, t)); returns the time taken."""
-        t = int(t)
-        if t < self._now:
-            self._counts["late_events"] += 1
-            return self._now
-        if t > self._now:
-            if self._address_pending:
-                self._commit_address(self._now)
-            if self._oe_on():
-                seg = t - self._now
-                self._counts["lit_ps"] += seg
-                if self._row >= 0:
-                    self._lit[self._row] += seg * self._latched
-            self._now = t
-        return t
-
-    def _clock_in(self, t: int) -> None:
-        """Moves into the shift register every pending bit whose SCK edge is at or before t."""
-        while self._pending:
-            entry = self._pending[0]
-            bits, t0, per_bit, done = entry
-            due = 0 if t < t0 else min(len(bits), (t - t0) // per_bit + 1)
-            if due > done:
-                self._push(bits[done:due])
-                entry[3] = done = due
-            if done < len(bits):
-                return
-            self._pending.pop(0)
-
-    def _push(self, bits: np.ndarray) -> None:
-        n = len(self._shift_reg)
-        entering = bits[::-1]  # the last bit in ends nearest the input
-        if len(entering) >= n:
-            self._shift_reg = entering[:n].copy()
-        else:
-            self._shift_reg = np.concatenate((entering, self._shift_reg[:n - len(entering)]))
-
-    def _commit_address(self, t: int) -> None:
-        self._address_pending = False
-        address = self._address_levels
-        if address == self._address:
-            return
-        self._address = address
-        if self._oe_on():
-            self._counts["address_while_lit"] += 1  # the old row's data ghosts into the new one
-        row = self._row_of_address[address] if address < len(self._row_of_address) else -1
-        if row < 0:
-            self._counts["unknown_address"] += 1
-        old = self._row
-        if self._in_refresh and old >= 0:
-            start = self._display_from if self._display_from is not None else self._visit_start
-            self._full[old] += t - start
-        if row == 0 and old != 0:
-            if self._in_refresh:
-                self._end_refresh(t)
-            self._lit[:] = 0
-            self._full[:] = 0
-            self._seen[:] = False
-            self._in_refresh = True
-            self._refresh_start = t
-        if row >= 0:
-            self._seen[row] = True
-        self._row = row
-        self._visit_start = t
-        self._display_from = t if self._oe_on() else None
-
+    # --- a complete refresh (called from C, before the next refresh clears lit and full)
     def _end_refresh(self, t: int) -> None:
-        if not (self._seen.all() and (self._full > 0).all()):
-            self._counts["incomplete_refreshes"] += 1
-            return
-        share = self._lit / (self._full.sum() / len(self._full))
-        values = np.zeros(self.board.cells * self.board.channels, dtype=np.float64)
-        np.add.at(values, self._wired_target, share[self._wired])
-        np.minimum(values, 1.0, out=values)  # a channel on two chain positions adds up: bounded
-        self._perceived = values.reshape(self.board.cells, self.board.channels)
-        self._counts["refreshes"] += 1
-        self._last_refresh_ps = t - self._refresh_start
-        for cb in list(self._refresh_callbacks):
-            cb(self._counts["refreshes"], t)
+        try:
+            share = self._lit / (self._full.sum() / len(self._full))
+            values = np.zeros(self.board.cells * self.board.channels, dtype=np.float64)
+            np.add.at(values, self._wired_target, share[self._wired])
+            np.minimum(values, 1.0, out=values)  # a channel on two chain positions adds up: bounded
+            self._perceived = values.reshape(self.board.cells, self.board.channels)
+            self.lib.lp_board_counts(self.ptr, self._counts)
+            index = int(self._counts[0])
+            for cb in list(self._refresh_callbacks):
+                cb(index, int(t))
+        except BaseException as exc:  # noqa: BLE001 (cannot cross C: raised after the call)
+            if self._error is None:
+                self._error = exc
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            error, self._error = self._error, None
+            raise error

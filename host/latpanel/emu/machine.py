@@ -1,6 +1,11 @@
 """The machine: a Cortex-M4 (Unicorn 2, Thumb-2) with the STM32F405/407 memory map, the core
 peripherals Unicorn leaves out (NVIC, SCB, SysTick: latpanel.emu.core_peripherals), exception entry
-and return done here as ARMv7-M specifies them, and emulated time.
+and return as ARMv7-M specifies them (native_cpu.c), and emulated time. The models the CPU touches
+every few microseconds (GPIO, TIM2/3, SPI1, DMA2, IWDG, the SCS) and exception entry and return are
+C behind Unicorn's MMIO and hooks (latpanel.emu.native): a Python call per register access or
+exception cost about 10-20 us of the host's time, which made the emulator far slower than the chip.
+The machine keeps the run slices, the Python models (RCC, PWR, FLASH, USART1) and the hand-over
+between the two.
 
 Memory (RM0090 2.3, 2.4): 1 MB flash at 0x08000000, aliased at 0 (BOOT0 = 0: main flash at 0),
 read-only to the CPU (a store into it is handed to the FLASH interface model, which programs it
@@ -26,9 +31,8 @@ whose group priority beats the current execution priority (active exceptions, PR
 entered by stacking r0-r3, r12, lr, the return address and xPSR on the current stack (8-byte
 aligned, xPSR bit 9 recording the padding), LR = EXC_RETURN, IPSR = the exception number, PC = the
 vector read through VTOR. Unicorn reports an EXC_RETURN branch as interrupt 8 at PC 0xFFFFFFF8;
-the machine unstacks in that hook and the run goes on at the return address (Unicorn follows a
-PC written in a hook), or stops to tail-chain when another exception is due. Registers go through
-latpanel.emu.registers (one call into libunicorn per group of registers).
+native_cpu.c unstacks in that hook and the run goes on at the return address (Unicorn follows a
+PC written in a hook), or stops to tail-chain when another exception is due.
 
 Sleep (B1.5.19): a WFI stops Unicorn after it (the machine hooks every WFI in the code, as it
 hooks the unmasking instructions, to know that it was one); the CPU then sleeps, emulated time
@@ -65,10 +69,13 @@ CCM_BASE, CCM_SIZE = 0x10000000, 64 * 1024
 SYSMEM_BASE, SYSMEM_SIZE = 0x1FFF0000, 0x10000
 PERIPH_BASE, PERIPH_SIZE = 0x40000000, 0x20000000
 PPB_BASE, PPB_SIZE = 0xE0000000, 0x00100000
-EXC_RETURN_EXIT = 8  # Unicorn's (QEMU's) EXCP_EXCEPTION_EXIT
 PS_PER_S = 10 ** 12
 NEVER = 1 << 62  # no change due
-FRAME_REGS = (UC_ARM_REG_R0, UC_ARM_REG_R1, UC_ARM_REG_R2, UC_ARM_REG_R3, UC_ARM_REG_R12, UC_ARM_REG_LR)
+NO_ADDRESS = 2 ** 64 - 1
+# native_cpu.h's register order
+CPU_REGS = (UC_ARM_REG_R0, UC_ARM_REG_R1, UC_ARM_REG_R2, UC_ARM_REG_R3, UC_ARM_REG_R12, UC_ARM_REG_LR, UC_ARM_REG_PC,
+            UC_ARM_REG_XPSR, UC_ARM_REG_CONTROL, UC_ARM_REG_MSP, UC_ARM_REG_PSP, UC_ARM_REG_SP, UC_ARM_REG_IPSR,
+            UC_ARM_REG_BASEPRI, UC_ARM_REG_PRIMASK)
 
 
 class Fault(Exception):
@@ -123,7 +130,7 @@ class Machine:
         # access to the model, its events being delivered, a reschedule() or a clock change
         self._next_at: dict[Peripheral, int | None] = {}
         self._change_at: dict[Peripheral, int | None] = {}  # and its next_change()
-        self._due_ps = 0  # the Python models to bring up first
+        self._due_ps = NEVER  # the Python models to bring up first
         self._stale: set[Peripheral] = set()
         self._writing: Peripheral | None = None  # the model whose register write is running
         self._by_page: dict[int, Peripheral] = {}
@@ -139,7 +146,6 @@ class Machine:
         self._reset_requested = False
         self._pending_stores: list = []
         self._cpu_fault: str | None = None
-        self.exceptions_taken = 0
         # spin loops on a status register: the last read (address, value, instruction and cycle counts)
         self._last_read = (None, None, 0, 0)
         self._repeats = 0
@@ -148,26 +154,11 @@ class Machine:
         # entry moves now_ps on past it: what a pin consumer may settle to is this)
         self._unmask_at: set[int] = set()  # flash offsets of CPSIE i / MSR PRIMASK|BASEPRI
         self._wfi_at: set[int] = set()  # flash offsets of WFI
-        self._wfi_resume: int | None = None  # the address after the WFI about to run
         self.sleeping = False
         self.sleep_ps = 0  # emulated time the CPU slept (WFI)
-        self._active: list[tuple[int, int]] = []  # (exception number, EXC_RETURN) of active exceptions
-        self.uc.mmio_map(PPB_BASE, PPB_SIZE, self._mmio_read, PPB_BASE, self._mmio_write, PPB_BASE)
         self.counter.install(self.uc)
-        self.uc.hook_add(UC_HOOK_INTR, self._on_interrupt)
-        uc = self.uc
-        self._pc = RegisterBank(uc, [UC_ARM_REG_PC])
-        self._masks = RegisterBank(uc, [UC_ARM_REG_BASEPRI, UC_ARM_REG_PRIMASK])
-        self._entry_state = RegisterBank(uc, list(FRAME_REGS) + [UC_ARM_REG_PC, UC_ARM_REG_XPSR, UC_ARM_REG_CONTROL,
-                                                                  UC_ARM_REG_MSP, UC_ARM_REG_PSP])
-        self._enter_on = {False: RegisterBank(uc, [UC_ARM_REG_MSP, UC_ARM_REG_IPSR, UC_ARM_REG_LR, UC_ARM_REG_SP,
-                                                   UC_ARM_REG_PC]),
-                          True: RegisterBank(uc, [UC_ARM_REG_PSP, UC_ARM_REG_IPSR, UC_ARM_REG_LR, UC_ARM_REG_PC])}
-        self._stack_pointers = RegisterBank(uc, [UC_ARM_REG_MSP, UC_ARM_REG_PSP])
-        self._return_to = {False: RegisterBank(uc, list(FRAME_REGS) + [UC_ARM_REG_MSP, UC_ARM_REG_XPSR, UC_ARM_REG_IPSR,
-                                                                       UC_ARM_REG_SP, UC_ARM_REG_PC]),
-                           True: RegisterBank(uc, list(FRAME_REGS) + [UC_ARM_REG_PSP, UC_ARM_REG_XPSR, UC_ARM_REG_IPSR,
-                                                                      UC_ARM_REG_PC])}
+        self._pc = RegisterBank(self.uc, [UC_ARM_REG_PC])
+        self._setup_cpu()
         self.uc.hook_add(UC_HOOK_MEM_WRITE_PROT, self._on_flash_store, begin=0, end=SYSMEM_BASE - 1)
 
     # ---- wiring
@@ -175,7 +166,7 @@ class Machine:
     def add(self, model: Peripheral) -> Peripheral:
         """Map a model at its base (its size in 1 KB pages; models never share a page). The
         peripheral space is mapped at the first reset or run: no model is added after that."""
-        if self._io_mapped and PERIPH_BASE <= model.base < PERIPH_BASE + PERIPH_SIZE:
+        if self._io_mapped:
             raise RuntimeError(f"{model.name}: added after the peripheral space was mapped")
         for page in range(model.base >> 10, (model.base + model.size + 1023) >> 10):
             if page in self._by_page:
@@ -189,8 +180,8 @@ class Machine:
         return model
 
     def _map_io(self) -> None:
-        """The peripheral space: each C model's pages to its callbacks in C, the rest (Python
-        models, reserved space) to the machine's."""
+        """The peripheral space and the private peripheral bus: each C model's pages to its
+        callbacks in C, the rest (Python models, reserved space) to the machine's."""
         if self._io_mapped:
             return
         self._io_mapped = True
@@ -199,18 +190,18 @@ class Machine:
         lib = self.native.lib
         read_fn = ctypes.cast(lib.lp_mmio_read, ctypes.c_void_p)
         write_fn = ctypes.cast(lib.lp_mmio_write, ctypes.c_void_p)
-        at = PERIPH_BASE
-        end = PERIPH_BASE + PERIPH_SIZE
-        for model in sorted(self._native_models, key=lambda m: m.base):
-            if model.base > at:
-                self.uc.mmio_map(at, model.base - at, self._mmio_read, at, self._mmio_write, at)
-            user = ctypes.c_void_p(lib.lp_native_mmio_context(self.native.ptr, model.model))
-            status = uclib.uc_mmio_map(self.uc._uch, model.base, model.size, read_fn, user, write_fn, user)
-            if status != 0:
-                raise RuntimeError(f"{model.name}: cannot map its registers (unicorn error {status})")
-            at = model.base + model.size
-        if at < end:
-            self.uc.mmio_map(at, end - at, self._mmio_read, at, self._mmio_write, at)
+        for base, size in ((PERIPH_BASE, PERIPH_SIZE), (PPB_BASE, PPB_SIZE)):
+            at, end = base, base + size
+            for model in sorted((m for m in self._native_models if base <= m.base < end), key=lambda m: m.base):
+                if model.base > at:
+                    self.uc.mmio_map(at, model.base - at, self._mmio_read, at, self._mmio_write, at)
+                user = ctypes.c_void_p(lib.lp_native_mmio_context(self.native.ptr, model.model))
+                status = uclib.uc_mmio_map(self.uc._uch, model.base, model.size, read_fn, user, write_fn, user)
+                if status != 0:
+                    raise RuntimeError(f"{model.name}: cannot map its registers (unicorn error {status})")
+                at = model.base + model.size
+            if at < end:
+                self.uc.mmio_map(at, end - at, self._mmio_read, at, self._mmio_write, at)
 
     # ---- the C models' calls
 
@@ -236,11 +227,39 @@ class Machine:
     def _clocks_to_native(self) -> None:
         c = self.clocks
         if c is not None:
-            self._shared.apb1_timer_hz, self._shared.pclk2_hz = c.apb1_timer_hz(), c.pclk2_hz()
+            f = self._shared
+            f.apb1_timer_hz, f.pclk2_hz, f.hclk_hz = c.apb1_timer_hz(), c.pclk2_hz(), c.hclk_hz()
 
     def attach_core(self, core) -> None:
-        """The System Control Space model (core_peripherals.CorePeripherals)."""
+        """The System Control Space model (core_peripherals.CorePeripherals, in C): exceptions
+        can be pending from now on."""
         self.core = self.add(core)
+        self.native.lib.lp_cpu_attach(self.native.ptr)
+
+    def _setup_cpu(self) -> None:
+        """Exception entry and return and the hooks on CPSIE/MSR and WFI, in C (native_cpu.c)."""
+        from unicorn.unicorn_py3.unicorn import uclib
+
+        lib, uc = self.native.lib, self.uc
+        fn = lambda f: ctypes.cast(f, ctypes.c_void_p)  # noqa: E731
+        ids = (ctypes.c_int * len(CPU_REGS))(*CPU_REGS)
+        lib.lp_cpu_setup(self.native.ptr, ctypes.cast(uc._uch, ctypes.c_void_p), fn(uclib.uc_reg_read_batch),
+                         fn(uclib.uc_reg_write_batch), fn(uclib.uc_mem_read), fn(uclib.uc_mem_write),
+                         fn(uclib.uc_emu_stop), ctypes.c_void_p(ctypes.addressof(self._counter)), ids)
+        self._add_c_hook(UC_HOOK_INTR, lib.lp_cpu_interrupt_hook, 1, 0)
+
+    def _add_c_hook(self, kind: int, callback, begin: int, end: int) -> None:
+        from unicorn.unicorn_py3.unicorn import uclib
+
+        handle = ctypes.c_size_t()
+        status = uclib.uc_hook_add(self.uc._uch, ctypes.byref(handle), kind, ctypes.cast(callback, ctypes.c_void_p),
+                                   ctypes.c_void_p(self.native.ptr), begin, end)
+        if status != 0:
+            raise RuntimeError(f"cannot install a hook (unicorn error {status})")
+
+    @property
+    def exceptions_taken(self) -> int:
+        return self.native.lib.lp_cpu_exceptions_taken(self.native.ptr)
 
     def irq(self, number: int) -> Irq:
         """The interrupt line IRQ `number` (exception 16 + number)."""
@@ -250,8 +269,8 @@ class Machine:
 
     def _irq_changed(self, number: int, level: bool) -> None:
         if self.core is not None:
-            self.core.nvic_level(16 + number, level)
-        if level:  # a line going low pends nothing: the run goes on
+            self.native.lib.lp_cpu_irq(self.native.ptr, number, int(level))  # and stops the run when it rises
+        elif level:
             self.stop_soon()
 
     # ---- what models may ask (bus.MachineView)
@@ -327,21 +346,12 @@ class Machine:
             if at not in self._unmask_at:
                 self._unmask_at.add(at)
                 for base in (FLASH_BASE, 0):
-                    self.uc.hook_add(UC_HOOK_CODE, self._on_unmask, begin=base + at, end=base + at)
+                    self._add_c_hook(UC_HOOK_CODE, self.native.lib.lp_cpu_unmask_hook, base + at, base + at)
         for at in [lo + 2 * int(i) for i in wfi] + [lo + 2 * int(i) for i in wfi_w]:
             if at not in self._wfi_at:
                 self._wfi_at.add(at)
                 for base in (FLASH_BASE, 0):
-                    self.uc.hook_add(UC_HOOK_CODE, self._on_wfi, begin=base + at, end=base + at)
-
-    def _on_wfi(self, uc, address: int, size: int, _user) -> None:
-        self._wfi_resume = address + size
-
-    def _on_unmask(self, uc, address: int, size: int, _user) -> None:
-        self._sync()
-        if self.core is not None and self.core.highest_pending() is not None:
-            self.stop_soon()
-            uc.emu_stop()
+                    self._add_c_hook(UC_HOOK_CODE, self.native.lib.lp_cpu_wfi_hook, base + at, base + at)
 
     def system_reset(self, kind: str | None = None) -> None:
         """A reset at the end of this step; `kind` ("software": SYSRESETREQ) goes to on_reset, the
@@ -520,101 +530,15 @@ class Machine:
 
     # ---- exceptions
 
-    def _on_interrupt(self, uc, intno: int, _user) -> None:
-        self._sync()
-        if intno == EXC_RETURN_EXIT:
-            self._exception_return()
-            # the run goes on at the return address (Unicorn follows a PC written in a hook),
-            # unless an exception is due now: a tail-chain, or one the returning handler held off
-            if self._cpu_fault is None and not self._exception_due():
-                return
-        else:
-            self._cpu_fault = f"CPU exception {intno} at pc 0x{uc.reg_read(UC_ARM_REG_PC):08x}"
-        self.stop_soon()
-        uc.emu_stop()
-
-    def execution_priority(self, primask: bool = True) -> int:
-        """B1.5.4: the lowest (most urgent) of the active exceptions' group priorities, PRIMASK
-        (0; not with primask=False) and BASEPRI; 256 when nothing boosts it (thread mode)."""
-        prio = 256
-        for number, _ in self._active:
-            prio = min(prio, self.core.group_priority(number))
-        basepri, primask_reg = self._masks.read()
-        basepri &= 0xFF
-        if basepri:
-            prio = min(prio, self.core.group_priority_of(basepri))
-        if primask and primask_reg & 1:
-            prio = min(prio, 0)
-        return prio
-
-    def _wakes(self) -> bool:
-        """A WFI ends (B1.5.19): an exception is pending that would preempt with PRIMASK 0."""
-        if not self.core.anything_pending():
-            return False
-        number = self.core.highest_pending()
-        return number is not None and self.core.group_priority(number) < self.execution_priority(primask=False)
-
-    def _exception_due(self) -> int | None:
-        """The pending exception that may preempt now (B1.5.6), if any."""
-        if not self.core.anything_pending():
-            return None
-        number = self.core.highest_pending()
-        if number is None or self.core.group_priority(number) >= self.execution_priority():
-            return None
-        return number
-
     def take_pending(self) -> bool:
-        """Enter the pending exception that may preempt now, if any."""
-        number = self._exception_due()
-        if number is None:
+        """Enter the pending exception that may preempt now, if any (native_cpu.c)."""
+        if not self.native.lib.lp_cpu_take_pending(self.native.ptr):
+            if self._cpu_fault:  # the entry failed (an FPU frame, a stack outside memory)
+                fault, self._cpu_fault = self._cpu_fault, None
+                raise Fault(fault)
             return False
-        self._enter(number)
-        return True
-
-    def _enter(self, number: int) -> None:
         self.sleeping = False  # an exception taken ends a WFI; it returns to the instruction after it
-        r0, r1, r2, r3, r12, lr, pc, xpsr, control, msp, psp = self._entry_state.read()
-        if control & 0b100:
-            raise Fault("the firmware used the FPU (CONTROL.FPCA set): extended frames are not modelled")
-        handler_mode = bool(self._active)
-        on_psp = not handler_mode and bool(control & 0b10)
-        sp = psp if on_psp else msp
-        pad = sp & 4
-        sp = (sp - 32) & ~7
-        self.write_memory(sp, struct.pack("<8I", r0, r1, r2, r3, r12, lr, pc,
-                                           (xpsr & ~(1 << 9)) | ((1 << 9) if pad else 0)))
-        exc_return = 0xFFFFFFF1 if handler_mode else (0xFFFFFFFD if on_psp else 0xFFFFFFF9)
-        self._active.append((number, exc_return))
-        self.core.activate(number)
-        self.exceptions_taken += 1
-        vector = self.read32((self.core.vtor + 4 * number) & 0xFFFFFFFF)
-        if on_psp:
-            self._enter_on[True].write((sp, number, exc_return, vector | 1))
-        else:
-            self._enter_on[False].write((sp, number, exc_return, sp, vector | 1))
-        self.counter.enter(number)
-        self.counter.add(12)  # exception entry: 12 cycles (Cortex-M4 TRM 3.3.1), the handler's
-        self._sync()
-
-    def _exception_return(self) -> None:
-        if not self._active:
-            self._cpu_fault = "exception return with no active exception"
-            return
-        number, exc_return = self._active.pop()
-        self.core.deactivate(number)
-        self.counter.add(10, number)  # exception return (TRM 3.3.1), the returning handler's
-        self._sync()
-        self.counter.enter(self._active[-1][0] if self._active else 0)
-        to_psp = (exc_return & 0xF) == 0xD
-        msp, psp = self._stack_pointers.read()
-        sp = psp if to_psp else msp
-        r0, r1, r2, r3, r12, lr, pc, xpsr = struct.unpack("<8I", self.read_memory(sp, 32))
-        sp += 32 + (4 if xpsr & (1 << 9) else 0)
-        ipsr = self._active[-1][0] if self._active else 0
-        if to_psp:
-            self._return_to[True].write((r0, r1, r2, r3, r12, lr, sp, xpsr & ~(1 << 9), ipsr, pc | 1))
-        else:
-            self._return_to[False].write((r0, r1, r2, r3, r12, lr, sp, xpsr & ~(1 << 9), ipsr, sp, pc | 1))
+        return True
 
     # ---- reset and running
 
@@ -630,13 +554,13 @@ class Machine:
             self._clocks_to_native()
         for model in self._native_models:
             model.reset()
-        self._active.clear()
+        self.native.lib.lp_cpu_reset(self.native.ptr)
         self.counter.reset()
         if self.flash_if is not None:
             self.counter.flash_timing(self.flash_if.acr)
         self._reset_requested = False
         self._pending_stores = []
-        self.sleeping, self._wfi_resume = False, None
+        self.sleeping = False
         uc = self.uc
         uc.reg_write(UC_ARM_REG_PRIMASK, 0)
         uc.reg_write(UC_ARM_REG_BASEPRI, 0)
@@ -689,7 +613,11 @@ class Machine:
                 continue
             if due > now:
                 break
-            model, t = min(((m, c) for m, c in self._change_at.items() if c is not None), key=lambda mc: mc[1])
+            changes = [(m, c) for m, c in self._change_at.items() if c is not None]
+            if not changes:  # asked to look again (a clock change), and nothing is due
+                self._due_ps = NEVER
+                continue
+            model, t = min(changes, key=lambda mc: mc[1])
             model.advance(t)
             _, c = self._ask(model)
             # a model brought to its change has it behind it: one still due then is a model's bug
@@ -711,6 +639,7 @@ class Machine:
         """One stretch of execution up to the next event or t_limit_ps, then the events due, a
         reset if one was asked for, and the exception that is due."""
         self._map_io()
+        lib = self.native.lib
         if self.clocks is not None:
             self.set_sysclk(self.clocks.sysclk_hz())  # SWS may have followed SW by itself
             self._clocks_to_native()
@@ -719,7 +648,7 @@ class Machine:
         if self._horizon_ps > self.now_ps and not self._stalled() and not self._asleep():
             self._set_limit()
             pc = self.pc()
-            self._wfi_resume = None
+            lib.lp_cpu_clear_wfi(self.native.ptr)
             try:
                 self.uc.emu_start(pc | 1, 0xFFFFFFFF)
                 self.counter.run_ended()
@@ -727,7 +656,8 @@ class Machine:
             except UcError as exc:
                 self._sync()
                 raise Fault(f"{self._cpu_fault or exc} (pc 0x{self.uc.reg_read(UC_ARM_REG_PC):08x})") from None
-            if self._wfi_resume is not None and (self.pc() | 1) == (self._wfi_resume | 1):
+            wfi_resume = lib.lp_cpu_wfi_resume(self.native.ptr)
+            if wfi_resume != NO_ADDRESS and (self.pc() | 1) == (wfi_resume | 1):
                 self.sleeping = True
             if self._pending_stores:
                 self._finish_flash_stores()
@@ -763,7 +693,7 @@ class Machine:
         next event), where run_slice delivers what is due and asks again."""
         if not self.sleeping:
             return False
-        if self.core is not None and self._wakes():
+        if self.core is not None and self.native.lib.lp_cpu_wakes(self.native.ptr):
             self.sleeping = False
             return False
         self.sleep_ps += self._horizon_ps - self.now_ps

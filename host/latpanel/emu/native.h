@@ -19,7 +19,8 @@
  *   into latpanel.emu.trace.Trace.
  *
  * Each model's semantics are documented in its own file and cite RM0090 as the Python models did
- * (native_gpio.c, native_tim.c, native_spi.c, native_dma.c). The Unicorn MMIO callbacks and the
+ * (native_gpio.c, native_tim.c, native_spi.c, native_dma.c, native_iwdg.c, native_scs.c; exception
+ * entry and return are native_cpu.c's). The Unicorn MMIO callbacks and the
  * delivery are in native_bus.c. No allocation: everything is in the lp_native the machine owns. */
 #ifndef LP_NATIVE_H
 #define LP_NATIVE_H
@@ -29,7 +30,7 @@
 #define LP_NEVER UINT64_MAX
 #define PS_PER_S 1000000000000ull
 
-enum { LP_GPIOA, LP_GPIOB, LP_GPIOC, LP_TIM2, LP_TIM3, LP_SPI1, LP_DMA2, LP_MODELS };
+enum { LP_GPIOA, LP_GPIOB, LP_GPIOC, LP_TIM2, LP_TIM3, LP_SPI1, LP_DMA2, LP_IWDG, LP_SCS, LP_MODELS };
 
 #define LP_TRACE_ENTRIES 4096u
 #define LP_TRACE_BITS (1u << 20) /* bits of SPI transfers, one byte each (0/1): the longest burst (65535 bytes) fits */
@@ -64,7 +65,7 @@ typedef struct {
     uint64_t *cycles;       /* the block counter's cycles and limit (NULL: no CPU, time set by the caller) */
     uint64_t *limit;
     /* clocks (the RCC model's, set by the machine) */
-    uint64_t apb1_timer_hz, pclk2_hz;
+    uint64_t apb1_timer_hz, pclk2_hz, hclk_hz;
     /* memory a DMA stream reads and writes */
     uint8_t *sram;
     uint64_t sram_base, sram_size;
@@ -72,7 +73,7 @@ typedef struct {
     uint64_t flash_base, flash_size;
     /* callbacks into the machine */
     lp_irq_fn irq;
-    lp_void_fn catch_up, trace_full, fault;
+    lp_void_fn catch_up, trace_full, fault, system_reset, watchdog_reset;
     lp_rx_attach_fn rx_attach;
     /* the pin trace */
     uint64_t trace_count, trace_bits, trace_lost;
@@ -86,6 +87,9 @@ typedef struct {
 #include "native_tim.h"
 #include "native_spi.h"
 #include "native_dma.h"
+#include "native_iwdg.h"
+#include "native_scs.h"
+#include "native_cpu.h"
 
 typedef struct {
     lp_native *n;
@@ -99,6 +103,9 @@ struct lp_native {
     lp_tim tim[2]; /* TIM2, TIM3 */
     lp_spi spi1;
     lp_dma dma2;
+    lp_iwdg iwdg;
+    lp_scs scs;
+    lp_cpu cpu;
     int irq_level[128]; /* the last level each line was given */
 };
 
@@ -110,6 +117,7 @@ void lp_trace_pin(lp_native *n, int port, int pin, int level, uint64_t t_ps);
 void lp_trace_shift(lp_native *n, const uint8_t *data, uint32_t nbytes, int lsb_first, uint64_t t0_ps,
                     uint64_t ps_per_bit);
 void lp_fault(lp_native *n, const char *message);     /* an unmodelled configuration: the run stops */
+void lp_stop_soon(lp_native *n);                      /* end the run at the next block (an interrupt may be due) */
 uint64_t lp_ceil_div(uint64_t a, uint64_t b);
 uint32_t lp_merge_write(uint32_t old, uint32_t offset, uint32_t size, uint32_t value);
 uint32_t lp_lane(uint32_t word, uint32_t offset, uint32_t size);
@@ -146,5 +154,26 @@ void lp_dma_write(lp_native *n, uint32_t offset, uint32_t size, uint32_t value);
 void lp_dma_advance(lp_native *n, uint64_t t_ps);
 uint64_t lp_dma_next_event(lp_native *n);
 uint64_t lp_dma_next_change(lp_native *n);
+
+void lp_iwdg_reset(lp_native *n);
+uint32_t lp_iwdg_read(lp_native *n, uint32_t offset, uint32_t size);
+void lp_iwdg_write(lp_native *n, uint32_t offset, uint32_t size, uint32_t value);
+void lp_iwdg_advance(lp_native *n, uint64_t t_ps);
+uint64_t lp_iwdg_next_event(lp_native *n);
+
+void lp_scs_reset(lp_native *n);
+uint32_t lp_scs_read(lp_native *n, uint32_t offset, uint32_t size); /* offset from 0xE000E000 */
+void lp_scs_write(lp_native *n, uint32_t offset, uint32_t size, uint32_t value);
+void lp_scs_advance(lp_native *n, uint64_t t_ps);
+uint64_t lp_scs_next_event(lp_native *n);
+uint32_t lp_scs_vtor(lp_native *n);
+/* exception numbers: 16 + n is IRQ n */
+void lp_nvic_level(lp_native *n, int number, int level);
+int lp_nvic_anything_pending(lp_native *n);
+int lp_nvic_highest_pending(lp_native *n); /* -1: none */
+int lp_nvic_group_priority(lp_native *n, int number);
+int lp_nvic_group_priority_of(lp_native *n, uint32_t priority);
+void lp_nvic_activate(lp_native *n, int number);
+void lp_nvic_deactivate(lp_native *n, int number);
 
 #endif

@@ -17,14 +17,15 @@ from pathlib import Path
 from .bus import Peripheral
 
 NEVER = 2 ** 64 - 1
-GPIOA, GPIOB, GPIOC, TIM2, TIM3, SPI1, DMA2, MODELS = range(8)
+GPIOA, GPIOB, GPIOC, TIM2, TIM3, SPI1, DMA2, IWDG, SCS, MODELS = range(10)
 TRACE_ENTRIES, TRACE_BITS, FAULT_BYTES = 4096, 1 << 20, 240
 PIN, SHIFT = 0, 1
 U64, U32 = ctypes.c_uint64, ctypes.c_uint32
 IRQ_FN = ctypes.CFUNCTYPE(None, ctypes.c_int, ctypes.c_int)
 VOID_FN = ctypes.CFUNCTYPE(None)
 RX_ATTACH_FN = ctypes.CFUNCTYPE(None, ctypes.c_int, ctypes.c_int)
-SOURCES = ("native_bus.c", "native_gpio.c", "native_tim.c", "native_spi.c", "native_dma.c")
+SOURCES = ("native_bus.c", "native_gpio.c", "native_tim.c", "native_spi.c", "native_dma.c", "native_scs.c",
+           "native_cpu.c", "native_iwdg.c", "native_board.c")
 
 
 class TraceEntry(ctypes.Structure):
@@ -37,10 +38,11 @@ class Shared(ctypes.Structure):
     _fields_ = [("now_ps", U64), ("counted", U64), ("cycle_ps", U64), ("horizon_ps", U64),
                 ("py_due_ps", U64), ("native_due_ps", U64), ("native_event_ps", U64),
                 ("cycles", ctypes.c_void_p), ("limit", ctypes.c_void_p),
-                ("apb1_timer_hz", U64), ("pclk2_hz", U64),
+                ("apb1_timer_hz", U64), ("pclk2_hz", U64), ("hclk_hz", U64),
                 ("sram", ctypes.c_void_p), ("sram_base", U64), ("sram_size", U64),
                 ("flash", ctypes.c_void_p), ("flash_base", U64), ("flash_size", U64),
                 ("irq", IRQ_FN), ("catch_up", VOID_FN), ("trace_full", VOID_FN), ("fault", VOID_FN),
+                ("system_reset", VOID_FN), ("watchdog_reset", VOID_FN),
                 ("rx_attach", RX_ATTACH_FN),
                 ("trace_count", U64), ("trace_bits", U64), ("trace_lost", U64),
                 ("trace", TraceEntry * TRACE_ENTRIES), ("bits", ctypes.c_uint8 * TRACE_BITS),
@@ -69,6 +71,18 @@ def library():
                             ("lp_tim_channel_level", [p, ctypes.c_int, ctypes.c_int], ctypes.c_int),
                             ("lp_spi_frame_end", [p], U64),
                             ("lp_native_dma_rx", [p, ctypes.c_int, U32], ctypes.c_int),
+                            ("lp_cpu_setup", [p, p, p, p, p, p, p, p, p], None), ("lp_cpu_attach", [p], None),
+                            ("lp_cpu_reset", [p], None), ("lp_cpu_take_pending", [p], ctypes.c_int),
+                            ("lp_cpu_wakes", [p], ctypes.c_int), ("lp_cpu_irq", [p, ctypes.c_int, ctypes.c_int], None),
+                            ("lp_cpu_wfi_resume", [p], U64), ("lp_cpu_clear_wfi", [p], None),
+                            ("lp_cpu_exceptions_taken", [p], U64),
+                            ("lp_board_bytes", [], U64),
+                            ("lp_board_init", [p, U32, U32, U32, p, p, p, p, p, p, p, U64, U32, U32, p], None),
+                            ("lp_board_role", [p, ctypes.c_int, ctypes.c_int, ctypes.c_int], None),
+                            ("lp_board_counts", [p, p], None), ("lp_board_settle", [p, U64], None),
+                            ("lp_board_pin", [p, ctypes.c_int, ctypes.c_int, ctypes.c_int, U64], None),
+                            ("lp_board_shift", [p, ctypes.c_char_p, U64, U64, U64], None),
+                            ("lp_board_feed", [p, p], None),
                             ("lp_dma_rx_interrupts", [p, ctypes.c_int], ctypes.c_int)):
         fn = getattr(lib, name)
         fn.argtypes, fn.restype = args, res
@@ -113,10 +127,15 @@ class NativeModels:
             f.cycles, f.limit = cycles, limit
         self._bits = memoryview(f.bits).cast("B")
         self.on_rx_attach = None  # the DMA2 facade's: (stream, attached), see usart_connected
+        self.board = None  # the pin board fed from the trace buffer in C (attach_board)
         # kept here: ctypes frees a callback whose object is gone
         self._callbacks = (IRQ_FN(self._irq), VOID_FN(self._trace_full), VOID_FN(self._fault),
-                           RX_ATTACH_FN(self._rx_attach))
+                           RX_ATTACH_FN(self._rx_attach), VOID_FN(self._system_reset), VOID_FN(self._watchdog))
         f.irq, f.trace_full, f.fault = self._callbacks[:3]
+        f.watchdog_reset = self._callbacks[5]
+        self.on_watchdog = None  # the IWDG facade's: the watchdog's timeout
+        if not self.fake:
+            f.system_reset = self._callbacks[4]
         self._error = None  # an exception raised in a callback from C, raised again after the call
 
     # ---- callbacks from C (an exception cannot cross C: kept, raised after the call)
@@ -140,6 +159,13 @@ class NativeModels:
     def _fault(self) -> None:
         if not self.fake:  # the fake machine's call() raises it
             self._guard(self.machine.native_fault, self.take_fault())
+
+    def _watchdog(self) -> None:
+        if self.on_watchdog is not None:
+            self._guard(self.on_watchdog)
+
+    def _system_reset(self) -> None:  # SYSRESETREQ (AIRCR)
+        self._guard(self.machine.system_reset, "software")
 
     def _rx_attach(self, stream: int, attached: int) -> None:
         if self.on_rx_attach is not None:
@@ -188,14 +214,27 @@ class NativeModels:
             raise error
         return result
 
+    def attach_board(self, board) -> None:
+        """The pin board (latpanel.emu.board.PinBoard) takes the buffered trace in C."""
+        self.board = board
+
     def drain(self) -> None:
-        """The buffered pin trace into machine.trace, in the order the models made it."""
+        """The buffered pin trace into the pin board, and into machine.trace's subscribers, in the
+        order the models made it."""
         f = self.fields
         n = f.trace_count
         if not n:
             return
         trace, bits = self.machine.trace, self._bits
+        if self.board is not None:
+            try:
+                self.board.feed(self)
+            except BaseException:
+                f.trace_count = f.trace_bits = 0
+                raise
         f.trace_count = f.trace_bits = 0  # before the consumers run: a callback may not come back here
+        if not trace.subscribed:
+            return
         for i in range(n):
             e = f.trace[i]
             if e.kind == PIN:

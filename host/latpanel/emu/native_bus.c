@@ -39,9 +39,22 @@ void lp_irq(lp_native *n, int number, int level)
     level = level != 0;
     if (number >= 0 && number < 128 && n->irq_level[number] != level) {
         n->irq_level[number] = level;
-        if (n->s.irq != NULL) {
+        if (n->cpu.attached) { /* the NVIC (native_scs.c) */
+            lp_nvic_level(n, 16 + number, level);
+            if (level) { /* a line going low pends nothing: the run goes on */
+                lp_stop_soon(n);
+            }
+        } else if (n->s.irq != NULL) { /* the tests' fake machine records it */
             n->s.irq(number, level);
         }
+    }
+}
+
+void lp_stop_soon(lp_native *n)
+{
+    n->s.horizon_ps = n->s.now_ps; /* as the machine's stop_soon */
+    if (n->s.limit != NULL) {
+        *n->s.limit = 0;
     }
 }
 
@@ -121,6 +134,8 @@ void lp_model_reset(lp_native *n, int model)
     case LP_TIM2: case LP_TIM3: lp_tim_reset(n, model - LP_TIM2); break;
     case LP_SPI1: lp_spi_reset(n); break;
     case LP_DMA2: lp_dma_reset(n); break;
+    case LP_IWDG: lp_iwdg_reset(n); break;
+    case LP_SCS: lp_scs_reset(n); break;
     default: break;
     }
 }
@@ -131,6 +146,8 @@ static void advance(lp_native *n, int model, uint64_t t)
     case LP_TIM2: case LP_TIM3: lp_tim_advance(n, model - LP_TIM2, t); break;
     case LP_SPI1: lp_spi_advance(n, t); break;
     case LP_DMA2: lp_dma_advance(n, t); break;
+    case LP_IWDG: lp_iwdg_advance(n, t); break;
+    case LP_SCS: lp_scs_advance(n, t); break;
     default: break;
     }
 }
@@ -141,6 +158,8 @@ static uint64_t next_change(lp_native *n, int model)
     case LP_TIM2: case LP_TIM3: return lp_tim_next_change(n, model - LP_TIM2);
     case LP_SPI1: return lp_spi_next_change(n);
     case LP_DMA2: return lp_dma_next_change(n);
+    case LP_IWDG: return lp_iwdg_next_event(n);
+    case LP_SCS: return lp_scs_next_event(n); /* SysTick pends: nothing else changes by itself */
     default: return LP_NEVER;
     }
 }
@@ -151,6 +170,8 @@ static uint64_t next_event(lp_native *n, int model)
     case LP_TIM2: case LP_TIM3: return lp_tim_next_event(n, model - LP_TIM2);
     case LP_SPI1: return lp_spi_next_event(n);
     case LP_DMA2: return lp_dma_next_event(n);
+    case LP_IWDG: return lp_iwdg_next_event(n);
+    case LP_SCS: return lp_scs_next_event(n);
     default: return LP_NEVER;
     }
 }
@@ -162,6 +183,8 @@ static uint32_t model_read(lp_native *n, int model, uint32_t offset, uint32_t si
     case LP_TIM2: case LP_TIM3: return lp_tim_read(n, model - LP_TIM2, offset, size);
     case LP_SPI1: return lp_spi_read(n, offset, size);
     case LP_DMA2: return lp_dma_read(n, offset, size);
+    case LP_IWDG: return lp_iwdg_read(n, offset, size);
+    case LP_SCS: return lp_scs_read(n, offset, size);
     default: return 0;
     }
 }
@@ -173,6 +196,8 @@ static void model_write(lp_native *n, int model, uint32_t offset, uint32_t size,
     case LP_TIM2: case LP_TIM3: lp_tim_write(n, model - LP_TIM2, offset, size, value); break;
     case LP_SPI1: lp_spi_write(n, offset, size, value); break;
     case LP_DMA2: lp_dma_write(n, offset, size, value); break;
+    case LP_IWDG: lp_iwdg_write(n, offset, size, value); break;
+    case LP_SCS: lp_scs_write(n, offset, size, value); break;
     default: break;
     }
 }
@@ -330,4 +355,8 @@ void lp_mmio_write(void *uc, uint64_t offset, unsigned size, uint64_t value, voi
     before_access(c->n, c->model);
     model_write(c->n, c->model, (uint32_t)offset, size, (uint32_t)value);
     schedule(c->n);
+    if (c->model == LP_SCS) {
+        lp_stop_soon(c->n); /* enables, pends, priorities: an exception may be due at once */
+    }
 }
+

@@ -18,6 +18,11 @@ class Trace:
         self._pin: list = []
         self._shift: list = []
 
+    @property
+    def subscribed(self) -> bool:
+        """Someone listens (the machine skips making the events otherwise)."""
+        return bool(self._pin or self._shift)
+
     def on_pin(self, callback) -> None:
         self._pin.append(callback)
 

@@ -35,7 +35,7 @@ class Chip:
         self.dma2 = m.add(Dma2(m, self.spi1, self.usart1))
         self.iwdg = m.add(Iwdg(m, self.rcc))
         m.map_sysmem(DEVICE_SIGNATURE_ADDRESS, device_signature())
-        self.pins = PinBoard(layout_path, m.trace)
+        self.pins = PinBoard(layout_path, m.trace, native=m.native)
         m.on_reset = self.rcc.note_reset  # SYSRESETREQ: SFTRSTF (the IWDG notes its own)
 
     # the link
