@@ -398,3 +398,36 @@ def test_qemu_erase_and_record_write_fail_as_flash_error(hex256, boot_qemu):
         assert link.hello().flags == BOOTLOADER_PRESENT | IN_BOOTLOADER
     finally:
         link.close()
+
+
+SMALL_RING = 64  # bytes: an hex256 frame (about 800 bytes on the wire) overfills it a dozen times
+POLL_STALL = 1000000  # busy-loop passes after each poll: the main loop falls behind the link
+
+
+def test_qemu_a_full_receive_ring_holds_the_byte_back_instead_of_losing_it(boot_qemu, tmp_path):
+    """link.c under QEMU (the receive interrupt, no DMA): when its ring is full the byte must stay
+    in USART1's DR, the interrupt masked until the main loop has read, and QEMU then keeps the
+    host's next bytes in its pty. Built with a 64-byte ring (STM32_CFLAGS), every frame of four
+    sent back to back overfills it many times over: all four must arrive whole, with no CRC,
+    framing or frame-CRC error and no NAK. The same firmware with the byte dropped instead (what
+    link.c did before: a build with that change, made by hand) lost bytes here: see README,
+    "The emulated STM32F4 board"."""
+    need_qemu()
+    build = tmp_path / "build"
+    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
+    r = subprocess.run(["make", "--no-print-directory", "firmware", "BOARD=stm32f4", "LAYOUT=hw_layouts/hex256.json",
+                        f"BUILD={build}", f"STM32_CFLAGS=-DLP_STM32_RX_RING={SMALL_RING}u -DLP_STM32_TEST_POLL_STALL={POLL_STALL}u"],
+                       cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, f"make firmware failed:\n{r.stdout}\n{r.stderr}"
+    port = boot_qemu((build / "firmware" / "stm32f4-hex256" / "latpanel-full.bin").read_bytes())
+    first = info_json(port)
+    info = first["info"]
+    cells = np.random.default_rng(11).integers(0, 256, size=(info["cells_per_module"] * info["module_count"], 3),
+                                              dtype=np.uint8)
+    for k in range(4):
+        ack, _ = send_frame(port, info, 20 + k, cells, timeout=60)
+        assert ack.frame_id == 20 + k
+    stats = info_json(port)["stats"]
+    assert stats["frames_received"] == 4, stats
+    assert (stats["crc_errors"], stats["frame_crc_errors"], stats["framing_errors"], stats["naks_sent"]) == \
+        (0, 0, 0, 0), stats

@@ -33,6 +33,12 @@ int main(void)
     lp_stm32_scan_start();
     for (;;) {
         lp_core_poll();
+#ifdef LP_STM32_TEST_POLL_STALL
+        /* tests only (tests/test_firmware_qemu.py): a main loop that falls behind the link, as
+         * TCG's stalls made it, so that the receive ring fills */
+        for (volatile uint32_t i = 0; i < (uint32_t)(LP_STM32_TEST_POLL_STALL); i++) {
+        }
+#endif
         idle();
     }
 }
