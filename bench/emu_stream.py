@@ -11,7 +11,8 @@ the session wrote: what the link carries at its baud. Also printed: the panel's 
 (crc, framing, NAKs sent), the NAKs the host got, and emulated seconds per wall second (the
 emulator's speed with the scan running; issue 13 asks for a 60-frame quad1024 stream in 10 s of
 wall time, i.e. 0.1 emulated seconds per wall second), and per second of this process's CPU time
-(which a machine busy with other work does not halve).
+(which a machine busy with other work does not halve); and the emulated CPU's instructions per
+second of wall time (the issue's goal: 20 M).
 """
 from __future__ import annotations
 
@@ -52,6 +53,8 @@ def measure(layout: str, build_dir: Path, frames: int) -> dict:
     try:
         w0, c0 = time.monotonic(), time.process_time()
         acked0 = s.frames_acked
+        instructions = lambda: holder["runner"].panel.chip.machine.instructions  # noqa: E731
+        i0 = instructions()
 
         def going(t0: float) -> bool:
             if s.clock() - t0 > 10.0:
@@ -61,6 +64,7 @@ def measure(layout: str, build_dir: Path, frames: int) -> dict:
         m = stream_bars(s, lay.cells_total, going, 1.0, f"{layout} on the emulated board")
         m["wall_s"] = time.monotonic() - w0
         m["cpu_s"] = time.process_time() - c0  # this process's CPU: what a busy machine does not halve
+        m["instructions"] = instructions() - i0
     finally:
         s.close(black=False)
     return m
@@ -88,6 +92,9 @@ def main() -> None:
                               "real time", 1.0, m["seconds"] / m["wall_s"]))
         records.append(record(f"emu_speed_streaming_cpu_{layout}", m["seconds"] / m["cpu_s"], "emulated s/CPU s",
                               "real time", 1.0, m["seconds"] / m["cpu_s"]))
+        mips = m["instructions"] / m["wall_s"] / 1e6  # the CPU's instructions run per second of wall time
+        records.append(record(f"emu_instructions_{layout}", mips, "M instructions/wall s",
+                              "issue 13's goal", 20.0, mips / 20.0))
         p = m["panel"]
         line = (f"{layout}: {m['frames_acked']} frames ACKed in {m['seconds'] * 1e3:.1f} emulated ms "
                 f"({m['wall_s']:.1f} s wall, {m['cpu_s']:.1f} s CPU); panel STATS over the run: crc {p['crc']}, framing {p['framing']}, "

@@ -21,7 +21,8 @@ TINY = {"lattice_search.py": ["--cells", "256", "--general-cells", "64"],
         "qemu_stream.py": ["--layouts", "hex256", "--seconds", "2", "--fresh-build"],
         # the emulated STM32F4 (latpanel.emu), built in this run's build directory (tests/firmware_build.py)
         "emu_stream.py": ["--layouts", "hex256", "--frames", "1", "--build-dir", "{build}"],
-        "emu_power_cuts.py": ["--cuts", "2", "--build-dir", "{build}"]}
+        "emu_power_cuts.py": ["--cuts", "2", "--build-dir", "{build}"],
+        "emu_engine.py": ["--ms", "20"]}
 
 
 def test_every_benchmark_has_a_smoke_size():

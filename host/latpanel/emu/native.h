@@ -1,6 +1,9 @@
-/* The peripheral models written in C (GPIO A-C, TIM2/TIM3, SPI1, DMA2): the ones the scan touches
- * every few microseconds of emulated time, for which a Python call per register access (about
- * 10 us of the host's time each) made the emulator a hundred times slower than the chip.
+/* The peripheral models written in C: GPIO A-C, TIM2/TIM3, SPI1, DMA2, IWDG, USART1 and the System
+ * Control Space (NVIC, SysTick, SCB), with exception entry and return (native_cpu.c) and the pin
+ * board (native_board.c): everything the firmware touches every few microseconds of emulated time.
+ * A Python call per register access, exception or pin change (10-20 us of the host's time each)
+ * made the emulator a hundred times slower than the chip. The RCC, PWR and FLASH interface stay
+ * Python (latpanel/emu/stm32f4/): the firmware touches them at start-up and during updates.
  *
  * One lp_native holds every C model and what they share with the machine (latpanel/emu/native.py
  * mirrors `lp_native_shared`, the prefix of this structure, in ctypes):
@@ -11,17 +14,19 @@
  *   models (py_due_ps): an access at or after either hands over to the machine (catch_up), which
  *   delivers every model's changes in time order; changes of the C models alone are delivered here
  *   (native_due_ps), also in time order;
- * - the clocks the models count in (APB1 timer clock, PCLK2), set by the machine from the RCC model;
- * - callbacks into Python: an interrupt line's level, catch_up, the trace buffer full, a fault (a
- *   configuration no model covers: the machine stops with its message), DMA2's USART1_RX stream
- *   attached or detached;
- * - the pin trace, buffered: pin changes and SPI transfers in time order, drained by the machine
- *   into latpanel.emu.trace.Trace.
+ * - the clocks the models count in (APB1 timer clock, PCLK2, HCLK), set by the machine from the RCC
+ *   model;
+ * - callbacks into Python: an interrupt line's level (the tests' fake machine only: with a CPU the
+ *   lines go to the NVIC here), catch_up, the trace buffer full, a fault (a configuration no model
+ *   covers: the machine stops with its message), SYSRESETREQ, the watchdog's reset, USART1's sent
+ *   bytes buffer full and its receive ring running low;
+ * - the pin trace, buffered: pin changes and SPI transfers in time order, drained into the pin
+ *   board in C and into latpanel.emu.trace.Trace's subscribers, if any.
  *
  * Each model's semantics are documented in its own file and cite RM0090 as the Python models did
- * (native_gpio.c, native_tim.c, native_spi.c, native_dma.c, native_iwdg.c, native_scs.c; exception
- * entry and return are native_cpu.c's). The Unicorn MMIO callbacks and the
- * delivery are in native_bus.c. No allocation: everything is in the lp_native the machine owns. */
+ * (native_gpio.c, native_tim.c, native_spi.c, native_dma.c, native_iwdg.c, native_usart.c,
+ * native_scs.c). The Unicorn MMIO callbacks and the delivery are in native_bus.c. No allocation:
+ * everything is in the lp_native the machine owns. */
 #ifndef LP_NATIVE_H
 #define LP_NATIVE_H
 
@@ -30,7 +35,7 @@
 #define LP_NEVER UINT64_MAX
 #define PS_PER_S 1000000000000ull
 
-enum { LP_GPIOA, LP_GPIOB, LP_GPIOC, LP_TIM2, LP_TIM3, LP_SPI1, LP_DMA2, LP_IWDG, LP_SCS, LP_MODELS };
+enum { LP_GPIOA, LP_GPIOB, LP_GPIOC, LP_TIM2, LP_TIM3, LP_SPI1, LP_DMA2, LP_IWDG, LP_USART1, LP_SCS, LP_MODELS };
 
 #define LP_TRACE_ENTRIES 4096u
 #define LP_TRACE_BITS (1u << 20) /* bits of SPI transfers, one byte each (0/1): the longest burst (65535 bytes) fits */
@@ -51,9 +56,6 @@ typedef struct lp_native lp_native;
 
 typedef void (*lp_irq_fn)(int number, int level);
 typedef void (*lp_void_fn)(void);
-typedef void (*lp_rx_attach_fn)(int stream, int attached);
-
-struct lp_block_counter; /* block_counter.c: cycles, and the limit that ends the run */
 
 typedef struct {
     /* time (the machine's) */
@@ -73,8 +75,7 @@ typedef struct {
     uint64_t flash_base, flash_size;
     /* callbacks into the machine */
     lp_irq_fn irq;
-    lp_void_fn catch_up, trace_full, fault, system_reset, watchdog_reset;
-    lp_rx_attach_fn rx_attach;
+    lp_void_fn catch_up, trace_full, fault, system_reset, watchdog_reset, tx_full, rx_low;
     /* the pin trace */
     uint64_t trace_count, trace_bits, trace_lost;
     lp_trace_entry trace[LP_TRACE_ENTRIES];
@@ -88,6 +89,7 @@ typedef struct {
 #include "native_spi.h"
 #include "native_dma.h"
 #include "native_iwdg.h"
+#include "native_usart.h"
 #include "native_scs.h"
 #include "native_cpu.h"
 
@@ -104,6 +106,7 @@ struct lp_native {
     lp_spi spi1;
     lp_dma dma2;
     lp_iwdg iwdg;
+    lp_usart usart1;
     lp_scs scs;
     lp_cpu cpu;
     int irq_level[128]; /* the last level each line was given */
@@ -160,6 +163,13 @@ uint32_t lp_iwdg_read(lp_native *n, uint32_t offset, uint32_t size);
 void lp_iwdg_write(lp_native *n, uint32_t offset, uint32_t size, uint32_t value);
 void lp_iwdg_advance(lp_native *n, uint64_t t_ps);
 uint64_t lp_iwdg_next_event(lp_native *n);
+
+void lp_usart_reset(lp_native *n);
+uint32_t lp_usart_read(lp_native *n, uint32_t offset, uint32_t size);
+void lp_usart_write(lp_native *n, uint32_t offset, uint32_t size, uint32_t value);
+void lp_usart_advance(lp_native *n, uint64_t t_ps);
+uint64_t lp_usart_next_event(lp_native *n);
+uint64_t lp_usart_next_change(lp_native *n);
 
 void lp_scs_reset(lp_native *n);
 uint32_t lp_scs_read(lp_native *n, uint32_t offset, uint32_t size); /* offset from 0xE000E000 */

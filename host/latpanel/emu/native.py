@@ -17,15 +17,14 @@ from pathlib import Path
 from .bus import Peripheral
 
 NEVER = 2 ** 64 - 1
-GPIOA, GPIOB, GPIOC, TIM2, TIM3, SPI1, DMA2, IWDG, SCS, MODELS = range(10)
+GPIOA, GPIOB, GPIOC, TIM2, TIM3, SPI1, DMA2, IWDG, USART1, SCS, MODELS = range(11)
 TRACE_ENTRIES, TRACE_BITS, FAULT_BYTES = 4096, 1 << 20, 240
 PIN, SHIFT = 0, 1
 U64, U32 = ctypes.c_uint64, ctypes.c_uint32
 IRQ_FN = ctypes.CFUNCTYPE(None, ctypes.c_int, ctypes.c_int)
 VOID_FN = ctypes.CFUNCTYPE(None)
-RX_ATTACH_FN = ctypes.CFUNCTYPE(None, ctypes.c_int, ctypes.c_int)
 SOURCES = ("native_bus.c", "native_gpio.c", "native_tim.c", "native_spi.c", "native_dma.c", "native_scs.c",
-           "native_cpu.c", "native_iwdg.c", "native_board.c")
+           "native_cpu.c", "native_iwdg.c", "native_board.c", "native_usart.c")
 
 
 class TraceEntry(ctypes.Structure):
@@ -43,7 +42,7 @@ class Shared(ctypes.Structure):
                 ("flash", ctypes.c_void_p), ("flash_base", U64), ("flash_size", U64),
                 ("irq", IRQ_FN), ("catch_up", VOID_FN), ("trace_full", VOID_FN), ("fault", VOID_FN),
                 ("system_reset", VOID_FN), ("watchdog_reset", VOID_FN),
-                ("rx_attach", RX_ATTACH_FN),
+                ("tx_full", VOID_FN), ("rx_low", VOID_FN),
                 ("trace_count", U64), ("trace_bits", U64), ("trace_lost", U64),
                 ("trace", TraceEntry * TRACE_ENTRIES), ("bits", ctypes.c_uint8 * TRACE_BITS),
                 ("fault_message", ctypes.c_char * FAULT_BYTES), ("accesses", U64)]
@@ -70,7 +69,6 @@ def library():
                             ("lp_gpio_drive", [p, ctypes.c_int, ctypes.c_int, ctypes.c_int], None),
                             ("lp_tim_channel_level", [p, ctypes.c_int, ctypes.c_int], ctypes.c_int),
                             ("lp_spi_frame_end", [p], U64),
-                            ("lp_native_dma_rx", [p, ctypes.c_int, U32], ctypes.c_int),
                             ("lp_cpu_setup", [p, p, p, p, p, p, p, p, p], None), ("lp_cpu_attach", [p], None),
                             ("lp_cpu_reset", [p], None), ("lp_cpu_take_pending", [p], ctypes.c_int),
                             ("lp_cpu_wakes", [p], ctypes.c_int), ("lp_cpu_irq", [p, ctypes.c_int, ctypes.c_int], None),
@@ -126,16 +124,15 @@ class NativeModels:
         if cycles is not None:
             f.cycles, f.limit = cycles, limit
         self._bits = memoryview(f.bits).cast("B")
-        self.on_rx_attach = None  # the DMA2 facade's: (stream, attached), see usart_connected
         self.board = None  # the pin board fed from the trace buffer in C (attach_board)
         # kept here: ctypes frees a callback whose object is gone
         self._callbacks = (IRQ_FN(self._irq), VOID_FN(self._trace_full), VOID_FN(self._fault),
-                           RX_ATTACH_FN(self._rx_attach), VOID_FN(self._system_reset), VOID_FN(self._watchdog))
+                           VOID_FN(self._system_reset), VOID_FN(self._watchdog))
         f.irq, f.trace_full, f.fault = self._callbacks[:3]
-        f.watchdog_reset = self._callbacks[5]
+        f.watchdog_reset = self._callbacks[4]
         self.on_watchdog = None  # the IWDG facade's: the watchdog's timeout
         if not self.fake:
-            f.system_reset = self._callbacks[4]
+            f.system_reset = self._callbacks[3]
         self._error = None  # an exception raised in a callback from C, raised again after the call
 
     # ---- callbacks from C (an exception cannot cross C: kept, raised after the call)
@@ -166,16 +163,6 @@ class NativeModels:
 
     def _system_reset(self) -> None:  # SYSRESETREQ (AIRCR)
         self._guard(self.machine.system_reset, "software")
-
-    def _rx_attach(self, stream: int, attached: int) -> None:
-        if self.on_rx_attach is not None:
-            self._guard(self.on_rx_attach, stream, bool(attached))
-
-    def usart_connected(self, on_rx_attach) -> None:
-        """The chip has a USART1 for DMA2's USART1_RX streams: on_rx_attach(stream, attached) when
-        one starts or stops (without, such a stream is a configuration no model covers)."""
-        self.on_rx_attach = on_rx_attach
-        self.fields.rx_attach = self._callbacks[3]
 
     def set_catch_up(self, fn):
         """The machine's catch-up (native.h); returns the callback object, which must be kept."""

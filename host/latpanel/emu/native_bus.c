@@ -135,6 +135,7 @@ void lp_model_reset(lp_native *n, int model)
     case LP_SPI1: lp_spi_reset(n); break;
     case LP_DMA2: lp_dma_reset(n); break;
     case LP_IWDG: lp_iwdg_reset(n); break;
+    case LP_USART1: lp_usart_reset(n); break;
     case LP_SCS: lp_scs_reset(n); break;
     default: break;
     }
@@ -147,6 +148,7 @@ static void advance(lp_native *n, int model, uint64_t t)
     case LP_SPI1: lp_spi_advance(n, t); break;
     case LP_DMA2: lp_dma_advance(n, t); break;
     case LP_IWDG: lp_iwdg_advance(n, t); break;
+    case LP_USART1: lp_usart_advance(n, t); break;
     case LP_SCS: lp_scs_advance(n, t); break;
     default: break;
     }
@@ -159,6 +161,7 @@ static uint64_t next_change(lp_native *n, int model)
     case LP_SPI1: return lp_spi_next_change(n);
     case LP_DMA2: return lp_dma_next_change(n);
     case LP_IWDG: return lp_iwdg_next_event(n);
+    case LP_USART1: return lp_usart_next_change(n);
     case LP_SCS: return lp_scs_next_event(n); /* SysTick pends: nothing else changes by itself */
     default: return LP_NEVER;
     }
@@ -171,6 +174,7 @@ static uint64_t next_event(lp_native *n, int model)
     case LP_SPI1: return lp_spi_next_event(n);
     case LP_DMA2: return lp_dma_next_event(n);
     case LP_IWDG: return lp_iwdg_next_event(n);
+    case LP_USART1: return lp_usart_next_event(n);
     case LP_SCS: return lp_scs_next_event(n);
     default: return LP_NEVER;
     }
@@ -184,6 +188,7 @@ static uint32_t model_read(lp_native *n, int model, uint32_t offset, uint32_t si
     case LP_SPI1: return lp_spi_read(n, offset, size);
     case LP_DMA2: return lp_dma_read(n, offset, size);
     case LP_IWDG: return lp_iwdg_read(n, offset, size);
+    case LP_USART1: return lp_usart_read(n, offset, size);
     case LP_SCS: return lp_scs_read(n, offset, size);
     default: return 0;
     }
@@ -197,6 +202,7 @@ static void model_write(lp_native *n, int model, uint32_t offset, uint32_t size,
     case LP_SPI1: lp_spi_write(n, offset, size, value); break;
     case LP_DMA2: lp_dma_write(n, offset, size, value); break;
     case LP_IWDG: lp_iwdg_write(n, offset, size, value); break;
+    case LP_USART1: lp_usart_write(n, offset, size, value); break;
     case LP_SCS: lp_scs_write(n, offset, size, value); break;
     default: break;
     }
@@ -309,14 +315,6 @@ uint64_t lp_native_next_event(lp_native *n, int model) { return next_event(n, mo
 void lp_native_deliver(lp_native *n, uint64_t t) { deliver(n, t); }
 
 void lp_native_schedule(lp_native *n) { schedule(n); }
-
-/* USART1 (a Python model) hands a received byte to DMA2's USART1_RX stream: 1 when taken. */
-int lp_native_dma_rx(lp_native *n, int stream, uint32_t byte)
-{
-    int took = lp_dma_rx(n, stream, byte);
-    schedule(n);
-    return took;
-}
 
 /* The user data of a model's MMIO callbacks. */
 void *lp_native_mmio_context(lp_native *n, int model) { return &n->mmio[model]; }

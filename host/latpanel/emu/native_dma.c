@@ -18,13 +18,13 @@
  * (the machine's SRAM and flash arrays) when the stream starts (the firmware does not change a
  * buffer while it is on its way out).
  *
- * USART1_RX: every byte USART1 receives with DMAR set is a request, answered at once (usart.py
- * calls lp_dma_rx while the stream is attached, s.rx_attach): the byte is written at
+ * USART1_RX: every byte USART1 receives with DMAR set is a request, answered at once (native_usart.c
+ * calls lp_dma_rx while the stream is attached, lp_usart_dma_attached): the byte is written at
  * M0AR + (items - NDTR) and NDTR counts down; HTIF when half the items have come, TCIF after the
  * last, when circular mode (10.3.9) reloads NDTR and starts again at M0AR, and otherwise EN clears.
  * The byte is in memory from the instant it arrives (the machine delivers the arrivals before the
  * CPU's next bus access, so a CPU that reads NDTR finds the bytes it counts). Such a stream is only
- * recognised when the machine has a USART1 (s.rx_attach set).
+ * recognised when the machine has a USART1 (usart1.present, set by its facade).
  *
  * Not modelled (a stream set up for anything else stops the emulation with a fault naming it):
  * memory-to-memory transfers, other peripherals' requests, circular mode for SPI1_TX and
@@ -73,8 +73,8 @@ static void update_irq(lp_native *n, int x)
 
 static void detach_usart(lp_native *n, int x)
 {
-    if (n->s.rx_attach)
-        n->s.rx_attach(x, 0);
+    if (n->usart1.present)
+        lp_usart_dma_detached(n, x);
 }
 
 static void reset_stream(lp_dma_stream *s)
@@ -199,7 +199,7 @@ static int start_receiving(lp_native *n, int x)
     }
     s->items = s->ndtr;
     s->receiving = 1;
-    n->s.rx_attach(x, 1); /* the USART may hand over the byte waiting in RDR at once (lp_dma_rx) */
+    lp_usart_dma_attached(n, x); /* the USART may hand over the byte waiting in RDR at once (lp_dma_rx) */
     return 1;
 }
 
@@ -241,7 +241,7 @@ static int start(lp_native *n, int x)
     lp_dma_stream *s = &n->dma2.stream[x];
     uint64_t now = lp_now(n);
     uint32_t c = s->cr, channel = (c >> 25) & 7u;
-    if (usart1_rx_stream(x, channel) && s->par == USART1_DR && n->s.rx_attach)
+    if (usart1_rx_stream(x, channel) && s->par == USART1_DR && n->usart1.present)
         return start_receiving(n, x);
     if (!spi1_tx_stream(x, channel) || s->par != SPI1_DR) {
         stream_fault(n, x, 0, "only SPI1_TX (stream 3 or 5, channel 3, PAR = SPI1_DR) and USART1_RX "

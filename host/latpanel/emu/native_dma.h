@@ -22,7 +22,7 @@ typedef struct {
 
 struct lp_native;
 
-/* USART1 hands a received byte to the USART1_RX stream `stream` (attached by s.rx_attach):
+/* USART1 hands a received byte to the USART1_RX stream `stream` (lp_usart_dma_attached):
  * 1 when taken (written to memory, NDTR counted down). */
 int lp_dma_rx(struct lp_native *n, int stream, uint32_t byte);
 /* Whether that stream may raise an interrupt with any byte (TCIE, HTIE, TEIE). */

@@ -1,7 +1,8 @@
 """Peripheral models of the STM32F405/407, each a `Peripheral` (latpanel.emu.bus) written from
 RM0090 (the reference manual) and DS8626 (the datasheet's timings), one module each. GPIO, TIM2/3,
-SPI1 and DMA2, which the scan touches every few microseconds, are C (latpanel/emu/native_*.c, whose
-header comments give their semantics): their modules here are the facades (latpanel.emu.native).
+SPI1 and DMA2, which the scan touches every few microseconds, USART1, which receives a byte every
+5 us while streaming, and the IWDG are C (latpanel/emu/native_*.c, whose header comments give their
+semantics): their modules here are the facades (latpanel.emu.native).
 
     rcc       Rcc             0x40023800  clock tree, oscillator start-up, reset flags; the machine's Clocks
     pwr       Pwr             0x40007000  voltage scaling (VOS / VOSRDY)

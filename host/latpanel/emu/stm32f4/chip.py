@@ -43,12 +43,13 @@ class Chip:
         self.usart1.offer(data)
 
     def link_out(self) -> bytes:
+        self.usart1.drain()  # the frames the C model holds
         out, self._tx = bytes(self._tx), bytearray()
         return out
 
     def link_backlog(self) -> int:
         """Host bytes offered to USART1 that have not arrived yet (paced at its baud rate)."""
-        return len(self.usart1._rx)
+        return self.usart1.backlog()
 
     def usart_rx_lost(self) -> int:
         """Host bytes the USART lost: offered while its receiver was off (before the firmware
