@@ -11,8 +11,9 @@ the session wrote: what the link carries at its baud. Also printed: the panel's 
 (crc, framing, NAKs sent), the NAKs the host got, and emulated seconds per wall second (the
 emulator's speed with the scan running; issue 13 asks for a 60-frame quad1024 stream in 10 s of
 wall time, i.e. 0.1 emulated seconds per wall second), and per second of this process's CPU time
-(which a machine busy with other work does not halve); and the emulated CPU's instructions per
-second of wall time (the issue's goal: 20 M).
+(which a machine busy with other work does not halve); the line above the figures also gives the
+emulated CPU's instructions per second of wall time (while streaming it sleeps much of the time:
+bench/emu_engine.py measures the CPU's speed on code that only computes).
 """
 from __future__ import annotations
 
@@ -92,12 +93,11 @@ def main() -> None:
                               "real time", 1.0, m["seconds"] / m["wall_s"]))
         records.append(record(f"emu_speed_streaming_cpu_{layout}", m["seconds"] / m["cpu_s"], "emulated s/CPU s",
                               "real time", 1.0, m["seconds"] / m["cpu_s"]))
-        mips = m["instructions"] / m["wall_s"] / 1e6  # the CPU's instructions run per second of wall time
-        records.append(record(f"emu_instructions_{layout}", mips, "M instructions/wall s",
-                              "issue 13's goal", 20.0, mips / 20.0))
+
         p = m["panel"]
         line = (f"{layout}: {m['frames_acked']} frames ACKed in {m['seconds'] * 1e3:.1f} emulated ms "
-                f"({m['wall_s']:.1f} s wall, {m['cpu_s']:.1f} s CPU); panel STATS over the run: crc {p['crc']}, framing {p['framing']}, "
+                f"({m['wall_s']:.1f} s wall, {m['cpu_s']:.1f} s CPU, {m['instructions'] / m['wall_s'] / 1e6:.1f} M "
+                f"instructions/wall s); panel STATS over the run: crc {p['crc']}, framing {p['framing']}, "
                 f"NAKs sent {p['naks_sent']}; NAKs the host got: {m['host_naks'] or 'none'}")
         print(json.dumps({"layout": layout, **m}) if args.json else line, file=sys.stderr if args.json else sys.stdout)
     emit(records, args.json)

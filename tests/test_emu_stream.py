@@ -4,8 +4,8 @@
 no damaged packet: no CRC, framing or frame-CRC error and no NAK sent (protocol/SPEC.md STATS).
 
 The emulated board runs slower than real time while it scans (see README, "The emulated STM32F4
-board"), so the stream is slow (half a frame per second of wall time); the rate the link carries in
-emulated time is measured by bench/emu_stream.py."""
+board": about a seventh of it), so the stream is paced slowly; the rate the link carries in emulated
+time is measured by bench/emu_stream.py."""
 from __future__ import annotations
 
 import json
