@@ -4,8 +4,9 @@ this is its facade (latpanel.emu.native), which is also the link's two ends:
 
 - `offer(data)` puts the host's bytes on the RX line now; they arrive one frame apart. The C model
   queues up to native_usart.h's LP_USART_RX_RING bytes; the rest wait here and are pushed into it as
-  room frees: at each call into the facade, at `top_up()` (the machine's run slice end), and when
-  the ring runs dry with bytes still waiting here (the C model calls back, s.rx_low). `backlog()`
+  room frees: at each call into the facade (`offer` among them), at `top_up()`, and when the ring
+  runs dry with bytes still waiting here (the C model calls back, s.rx_low: what keeps the bytes
+  coming during a long run with nothing else calling in). `backlog()`
   counts both; `rx_lost` the bytes that reached a disabled receiver.
 - every frame sent goes to `tx_sink(byte, t_ps)` at its end: the C model buffers them and they are
   drained into tx_sink after every call into the facade, when the buffer is full (s.tx_full), and
@@ -113,9 +114,8 @@ class Usart1(NativePeripheral):
                     sink(data[i], times[i])
 
     def top_up(self) -> None:
-        """Waiting bytes into the C ring and sent frames out, e.g. at the end of each run slice
-        (keeps the ring's calls back into Python, when it runs dry, rare; not needed for
-        correctness)."""
+        """Waiting bytes into the C ring and sent frames out now (not needed for correctness: the
+        ring calls back when it runs dry)."""
         self._after()
 
     # ---- the register block (bus.Peripheral)
