@@ -44,7 +44,7 @@ class FakeMachine:
             self._irqs[number] = Irq(number, lambda n, level: self.irq_log.append((n, level, self.now_ps)))
         return self._irqs[number]
 
-    def reschedule(self, model=None) -> None:
+    def reschedule(self) -> None:
         pass
 
     def write_memory(self, address: int, data: bytes) -> None:

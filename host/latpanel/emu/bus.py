@@ -64,7 +64,7 @@ class MachineView(Protocol):
     clocks: Clocks
 
     def irq(self, number: int) -> Irq: ...
-    def reschedule(self, model=None) -> None: ...  # a model's (default: the caller's) next_event() changed
+    def reschedule(self) -> None: ...            # the caller's next_event() changed
     def flash_bytes(self) -> bytearray: ...      # the 1 MB flash array (FLASH interface model)
     def read_memory(self, address: int, size: int) -> bytes: ...  # as a DMA stream reads it
     def write_memory(self, address: int, data: bytes) -> None: ...  # as a DMA stream writes it
@@ -81,7 +81,6 @@ class Peripheral:
     name = "peripheral"
     base = 0
     size = 0x400
-    traces_pins = True  # False: its changes never reach the pin trace, so need no order with others'
 
     def __init__(self, machine: MachineView) -> None:
         self.machine = machine

@@ -275,16 +275,12 @@ class Machine:
 
     # ---- what models may ask (bus.MachineView)
 
-    def reschedule(self, model: Peripheral | None = None) -> None:
-        """A model's next event may have moved (`model`, or the caller's own when None): asked
-        again, and the run ends early only if it now comes before the current slice's end. From
-        inside a register write, the write's own check does that for the written model; another
-        model named here (a DMA stream starting SPI1's burst) is checked at once."""
-        if self._writing is not None and model in (None, self._writing):
+    def reschedule(self) -> None:
+        """The caller's next event may have moved: asked again, and the run ends early only if it
+        now comes before the current slice's end. From inside a register write, the write's own
+        check does that for the written model."""
+        if self._writing is not None:
             self._stale.add(self._writing)
-            return
-        if model is not None:
-            self._ask_now(model)
             return
         self._stale.update(self.models)
         t = self.next_event_ps()
@@ -591,17 +587,12 @@ class Machine:
         return min(changes) if changes else NEVER
 
     def _deliver_events(self) -> None:
-        """Every model's changes up to now, in time order across the models (one model's pin
-        change before another's later one): the model with the earliest change is brought to
-        it, asked again, and so on. A model whose changes reach no pin is brought to now at once."""
+        """Every model's changes up to now, in time order across the models (one model's change
+        before another's later one): the model with the earliest change is brought to it, asked
+        again, and so on; the C models' changes before a Python model's go in one call (native_bus.c
+        orders them among themselves)."""
         self.next_event_ps()
         now = self.now_ps
-        quiet = [m for m, c in self._change_at.items() if c is not None and c <= now and not m.traces_pins]
-        for model in quiet:
-            model.advance(now)
-            self._ask(model)
-        if quiet:
-            self._due_ps = self._earliest_change()
         shared, lib = self._shared, self.native.lib
         while True:
             due = self._due_ps
