@@ -26,6 +26,17 @@ class PtyServer:
         self.path = os.ttyname(self.slave)
         self.dropped = 0
         self._stop = False
+        # the runner's worker writes a byte here when the panel's answer has arrived, so that the
+        # loop below passes it on at once instead of at its next poll (a PING took 10 ms so)
+        self._wake_r, self._wake_w = os.pipe()
+        os.set_blocking(self._wake_r, False)
+        os.set_blocking(self._wake_w, False)
+
+    def _output_arrived(self) -> None:
+        try:
+            os.write(self._wake_w, b"\0")
+        except BlockingIOError:  # the pipe is full: the loop is awake anyway
+            pass
 
     def stop(self, *_args) -> None:
         self._stop = True
@@ -33,13 +44,19 @@ class PtyServer:
     def serve(self, duration_ns: int | None = None, poll_s: float = 0.01) -> None:
         """Until stop() (or a signal handler calling it), or until duration_ns of virtual time."""
         runner = self.runner
+        runner.on_output = self._output_arrived
         runner.start()
         pending = b""
         while not self._stop:
             if not runner.running:
                 break
-            ready, _, _ = select.select([self.master], [], [], poll_s)
-            if ready:
+            ready, _, _ = select.select([self.master, self._wake_r], [], [], poll_s)
+            if self._wake_r in ready:
+                try:
+                    os.read(self._wake_r, 4096)
+                except BlockingIOError:
+                    pass
+            if self.master in ready:
                 try:
                     data = os.read(self.master, 65536)
                 except OSError as exc:
@@ -64,7 +81,8 @@ class PtyServer:
                 break
 
     def close(self) -> None:
-        for fd in (self.master, self.slave):
+        self.runner.on_output = None
+        for fd in (self.master, self.slave, self._wake_r, self._wake_w):
             try:
                 os.close(fd)
             except OSError:

@@ -98,6 +98,7 @@ class SimRunner:
         self.error: BaseException | None = None  # what ended the worker, if it failed
         self.lag_events = 0
         self.observers: list = []
+        self.on_output = None  # called (from the worker) when panel bytes have arrived at the host
         self.sent = SentFrames(None if tap_sent is True else int(tap_sent)) if tap_sent else None
         self.panel.on_refresh(self._on_refresh)
 
@@ -184,6 +185,8 @@ class SimRunner:
                     with self._io:
                         self._received += back
                         self._io.notify_all()
+                    if self.on_output is not None:
+                        self.on_output()
 
     def run_for(self, dt_ns: float) -> None:
         self.step(dt_ns)
