@@ -73,6 +73,7 @@ demo: setup
 	$(LATPANEL) lattice show --cells 576 --a 155 -o $(BUILD)/demo/L576-155.png
 	$(PY) -c 'from latpanel.resample.raster import main; main()' $(BUILD)/demo \
 	    hw_layouts/hex256.json hw_layouts/quad1024.json hw_layouts/rect512.json
+	@# `latpanel sim` in the background, `latpanel stream` into its pty, the picture from its record
 	$(PY) -m latpanel.sim.demo --layout hw_layouts/quad1024.json --image demo/astronaut.png \
 	    -o $(BUILD)/demo/quad1024-sim.png
 	@# Firmware update: build the host image, install it on a simulated board with a bootloader and

@@ -1,17 +1,18 @@
-"""`python -m latpanel.sim.demo`: stream one picture to the simulated panel and take its picture.
+"""`python -m latpanel.sim.demo` (what `make demo` runs): a picture streamed to the simulated panel
+as a user does it, and the panel's picture beside the source.
 
-Opens `sim://LAYOUT?baud=…` (an in-process simulated panel behind a paced UART), checks the panel's
-layout id, resamples the picture onto the cells (area average over each Voronoi cell in linear
-light, the picture covering the panel and centre-cropped), sends it as one RGB888 frame with the
-Python codec, waits until the panel reports it on the LEDs, and writes side by side the source, the
-panel as the simulator perceives it, and a square-grid panel with the same number of cells (the
-comparison of the paper's Fig. 13).
+Runs `latpanel sim --layout L --baud B --record R` in the background, reads its pty from the first
+line it prints, runs `latpanel stream --port PTY --layout L --fit cover --keep PICTURE` (which
+resamples the picture onto the cells, streams it and ends once it is on the LEDs), then ends the sim
+with SIGTERM, as Ctrl-C would, and takes the last perceived frame from its record. Writes side by
+side the source, the panel as the simulator perceived it, and a square-grid panel with the same
+number of cells (the comparison of the paper's Fig. 13).
 """
 from __future__ import annotations
 
 import argparse
 import sys
-import time
+from pathlib import Path
 
 import numpy as np
 
@@ -40,53 +41,51 @@ def square_grid(image_bgr: np.ndarray, cells: int, width: int, height: int) -> n
     return cv2.resize(grid, (width, height), interpolation=cv2.INTER_NEAREST)
 
 
-def stream_picture(url: str, layout, cells: np.ndarray, timeout: float = 10.0):
-    """Send one frame through url; return the open port once the panel shows it (caller closes)."""
-    import serial
+def _cli() -> list[str]:
+    return [sys.executable, "-m", "latpanel"]
 
-    from . import serial_url  # noqa: F401  (registers sim://)
+
+def stream_through_the_cli(layout_path: str, image_path: str, record_path: str, baud: int,
+                           timeout: float = 60.0) -> tuple[np.ndarray, str]:
+    """What a user types: `latpanel sim` in the background (its pty from the first stdout line),
+    `latpanel stream PICTURE --keep` into that pty, then SIGTERM for the sim, which writes its
+    --record on the way out. Returns the last perceived frame (cells x 3 uint8, logical order)
+    and the stream command's summary line. The sim is ended on every path."""
+    import select
+    import signal
+    import subprocess
+
     from ..errors import RuntimeFailure
-    from ..protocol import PROTOCOL_VERSION, Packet, StreamDecoder, decode_packet, wire
-    from ..protocol.constants import PixelFormat
-    from ..protocol.frames import frame_packets
-    from ..protocol.messages import Credit, GetStats, Hello, Info, Nak, Stats
 
-    port = serial.serial_for_url(url, timeout=0.05)
-    decoder = StreamDecoder(1024)
-    deadline = time.monotonic() + timeout
-
-    def replies():
-        while time.monotonic() < deadline:
-            for ev in decoder.feed(port.read(4096)):
-                if isinstance(ev, Packet):
-                    yield decode_packet(ev)
-        raise RuntimeFailure(f"no answer from {url} within {timeout:g} s")
-
-    port.write(b"\x00" + wire(Hello(PROTOCOL_VERSION), 0))
-    info = next(m for m in replies() if isinstance(m, Info))
-    if f"{info.layout_id:08x}" != layout.layout_id:
-        raise RuntimeFailure(f"the panel's layout id {info.layout_id:08x} is not {layout.layout_id}")
-    frame_id = 1
-    seq = 1
-    out = b""
-    for msg in frame_packets(frame_id, cells, PixelFormat.RGB888, info.max_payload):
-        out += wire(msg, seq)
-        seq += 1
-    t0 = time.monotonic()
-    port.write(out)
-    next_poll = t0 + 0.5
-    for msg in replies():
-        if isinstance(msg, Nak):
-            raise RuntimeFailure(f"the panel refused the frame: NAK error {msg.error}")
-        shown = (isinstance(msg, Credit) and msg.shown_frame_id == frame_id) or \
-                (isinstance(msg, Stats) and msg.shown_frame_id == frame_id)
-        if shown:
-            return port, len(out), time.monotonic() - t0
-        if time.monotonic() > next_poll:  # a lost CREDIT: ask (SPEC section 4)
-            port.write(wire(GetStats(), seq))
-            seq += 1
-            next_poll = time.monotonic() + 0.5
-    raise AssertionError("unreachable")
+    sim = subprocess.Popen(_cli() + ["sim", "--layout", layout_path, "--baud", str(baud), "--record", record_path],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        ready, _, _ = select.select([sim.stdout], [], [], timeout)
+        pty = sim.stdout.readline().strip() if ready else ""
+        if not pty.startswith("/dev/"):
+            raise RuntimeFailure(f"latpanel sim printed no pty within {timeout:g} s: {pty!r}")
+        r = subprocess.run(_cli() + ["stream", "--port", pty, "--layout", layout_path, "--fit", "cover",
+                                     "--keep", "--timeout", str(int(timeout)), image_path],
+                           capture_output=True, text=True, timeout=timeout * 2)
+        if r.returncode != 0:
+            raise RuntimeFailure(f"latpanel stream failed ({r.returncode}): {r.stderr.strip()}")
+        summary = [" ".join(line.split()) for line in (r.stdout.strip() or r.stderr.strip()).splitlines()[-1:]] or [""]
+        sim.send_signal(signal.SIGTERM)
+        try:
+            sim.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            raise RuntimeFailure(f"latpanel sim did not end within {timeout:g} s of SIGTERM") from None
+        if sim.returncode not in (0, -signal.SIGTERM):
+            raise RuntimeFailure(f"latpanel sim ended with {sim.returncode}: {sim.stderr.read().strip()}")
+    finally:
+        if sim.poll() is None:
+            sim.kill()
+            sim.wait()
+    with np.load(record_path) as rec:
+        shown = np.flatnonzero(rec["frame_ids"] >= 0)
+        if not shown.size:
+            raise RuntimeFailure(f"{record_path}: the panel showed no frame")
+        return np.array(rec["cells"][shown[-1]], np.uint8), summary[0]
 
 
 def main(argv=None) -> int:
@@ -109,27 +108,22 @@ def main(argv=None) -> int:
         if image is None:
             raise UserError(f"{args.image}: not a readable picture")
         cells = resample_cells(layout, image)
-        port, wire_bytes, seconds = stream_picture(f"sim://{args.layout}?baud={args.baud}", layout, cells)
-        try:
-            runner = port.runner
-            pictures = Pictures(layout, args.scale)
-            with runner.panel_lock:
-                perceived = np.array(runner.panel.perceived_uint8(), np.uint8)
-            panel = pictures.compose(perceived)
-            width, height = pictures.painter.size
-            source = fit_picture(image, width, height)
-            grid = square_grid(image, layout.cells_total, width, height)
-            write_png(args.output, beside(source, panel, grid, labels=[
-                "source picture", f"simulated lattice panel: {layout.cells_total} Voronoi cells",
-                f"square grid, {layout.cells_total} pixels"]))
-        finally:
-            port.close()
+        record = str(Path(args.output).with_suffix(".npz"))
+        perceived, summary = stream_through_the_cli(args.layout, args.image, record, args.baud)
+        pictures = Pictures(layout, args.scale)
+        panel = pictures.compose(perceived)
+        width, height = pictures.painter.size
+        source = fit_picture(image, width, height)
+        grid = square_grid(image, layout.cells_total, width, height)
+        write_png(args.output, beside(source, panel, grid, labels=[
+            "source picture", f"simulated lattice panel: {layout.cells_total} Voronoi cells",
+            f"square grid, {layout.cells_total} pixels"]))
     except (UserError, RuntimeFailure) as exc:
         print(f"latpanel sim demo: error: {exc}", file=sys.stderr)
         return exc.exit_status
     err = int(np.abs(perceived.astype(int) - cells.astype(int)).max())
-    print(f"streamed one frame ({wire_bytes} wire bytes) at {args.baud} baud; on the LEDs after {seconds:.2f} s "
-          f"wall time; perceived vs sent: max difference {err}/255 (LUT rounding); wrote {args.output}")
+    print(f"latpanel sim + latpanel stream at {args.baud} baud: {summary}; perceived vs sent: max difference "
+          f"{err}/255 (LUT rounding); wrote {args.output} (the sim's record: {record})")
     return 0
 
 
