@@ -160,7 +160,8 @@ int lp_cpu_exception_due(lp_native *n)
 
 /* ---- entry and return */
 
-static void enter(lp_native *n, int number)
+/* 1 when entered, 0 when the entry failed (a fault reported: the machine stops). */
+static int enter(lp_native *n, int number)
 {
     lp_cpu *c = &n->cpu;
     static const int state[] = {LP_R0, LP_R1, LP_R2, LP_R3, LP_R12, LP_LR, LP_PC, LP_XPSR, LP_CONTROL, LP_MSP, LP_PSP};
@@ -169,11 +170,11 @@ static void enter(lp_native *n, int number)
     uint32_t control = v[8], msp = v[9], psp = v[10];
     if (control & 4u) {
         lp_fault(n, "the firmware used the FPU (CONTROL.FPCA set): extended frames are not modelled");
-        return;
+        return 0;
     }
     if (c->depth >= LP_NESTING) {
         lp_fault(n, "exception entry: more exceptions active at once than the machine keeps");
-        return;
+        return 0;
     }
     int handler_mode = c->depth > 0;
     int on_psp = !handler_mode && (control & 2u);
@@ -183,7 +184,7 @@ static void enter(lp_native *n, int number)
     uint32_t frame[8] = {v[0], v[1], v[2], v[3], v[4], v[5], v[6], (v[7] & ~XPSR_PADDED) | (pad ? XPSR_PADDED : 0u)};
     if (memory(n, 1, sp, frame, sizeof frame) != 0) {
         lp_fault(n, "exception entry: the stack is not in memory");
-        return;
+        return 0;
     }
     uint32_t exc_return = handler_mode ? 0xFFFFFFF1u : (on_psp ? 0xFFFFFFFDu : 0xFFFFFFF9u);
     c->active_number[c->depth] = (uint32_t)number;
@@ -204,6 +205,7 @@ static void enter(lp_native *n, int number)
     lp_counter_enter(c->counter, (uint64_t)number);
     lp_counter_charge(c->counter, ENTRY_CYCLES, (uint64_t)number); /* the handler's */
     lp_now(n);
+    return 1;
 }
 
 /* Enter the pending exception that may preempt now: 1 if one was entered. */
@@ -213,16 +215,16 @@ int lp_cpu_take_pending(lp_native *n)
     if (number < 0) {
         return 0;
     }
-    enter(n, number);
-    return n->s.fault_message[0] == '\0';
+    return enter(n, number);
 }
 
-static void exception_return(lp_native *n)
+/* 1 when returned, 0 when the return failed (a fault reported). */
+static int exception_return(lp_native *n)
 {
     lp_cpu *c = &n->cpu;
     if (c->depth == 0) {
         lp_fault(n, "exception return with no active exception");
-        return;
+        return 0;
     }
     c->depth--;
     uint32_t number = c->active_number[c->depth], exc_return = c->active_return[c->depth];
@@ -239,7 +241,7 @@ static void exception_return(lp_native *n)
     uint32_t frame[8];
     if (memory(n, 0, sp, frame, sizeof frame) != 0) {
         lp_fault(n, "exception return: the stack is not in memory");
-        return;
+        return 0;
     }
     sp += 32u + (frame[7] & XPSR_PADDED ? 4u : 0u);
     if (to_psp) {
@@ -253,6 +255,7 @@ static void exception_return(lp_native *n)
                         now_active, sp, frame[6] | 1u};
         regs(n, 1, to, w, 11);
     }
+    return 1;
 }
 
 /* ---- the hooks (unicorn.h: uc_cb_hookintr_t, uc_cb_hookcode_t) */
@@ -263,10 +266,9 @@ void lp_cpu_interrupt_hook(void *uc, uint32_t intno, void *user)
     lp_native *n = user;
     lp_now(n);
     if (intno == EXC_RETURN_EXIT) {
-        exception_return(n);
         /* the run goes on at the return address unless an exception is due now: a tail-chain, or
          * one the returning handler held off */
-        if (n->s.fault_message[0] == '\0' && lp_cpu_exception_due(n) < 0) {
+        if (exception_return(n) && lp_cpu_exception_due(n) < 0) {
             return;
         }
     } else {
