@@ -16,6 +16,7 @@ import select
 import subprocess
 import sys
 import tempfile
+import urllib.request
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -73,9 +74,14 @@ def main() -> int:
             if "1024" not in checked:
                 raise Failed(f"layout check quad1024 printed:\n{checked}")
 
-            print("release check: latpanel sim --layout hex256 and a stream to its pty", flush=True)
-            sim = subprocess.Popen([latpanel, "sim", "--layout", "hex256", "--duration", "120"], cwd=work, env=env,
-                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            run("the emulator's C part builds from the installed sources",
+                [str(venv_python), "-c", "from latpanel.emu.native import library; library()"], cwd=work, env=env)
+            if not list((cache / "native").glob("lpemu-*/liblpemu.so")):
+                raise Failed(f"no emulator library in the cache folder {cache / 'native'}")
+
+            print("release check: latpanel sim --layout hex256 --view, its page, and a stream to its pty", flush=True)
+            sim = subprocess.Popen([latpanel, "sim", "--layout", "hex256", "--duration", "120", "--view"], cwd=work,
+                                   env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
             try:
                 ready, _, _ = select.select([sim.stdout], [], [], 120)
                 if not ready:
@@ -83,6 +89,11 @@ def main() -> int:
                 pty = sim.stdout.readline().strip()
                 if not pty.startswith("/dev/"):
                     raise Failed(f"latpanel sim printed {pty!r}, not a pty: {sim.stderr.read() if sim.poll() else ''}")
+                url = sim.stdout.readline().strip()  # printed right after the pty's path
+                with urllib.request.urlopen(url, timeout=30) as page, \
+                        urllib.request.urlopen(url + "view.js", timeout=30) as script:
+                    if b"<canvas" not in page.read() or b"WebSocket" not in script.read():
+                        raise Failed(f"the view at {url} is not the page and its script")
                 shown = run("latpanel stream pattern:bars to the sim's pty",
                             [latpanel, "stream", "pattern:bars", "--port", pty, "--layout", "hex256", "--frames", "1",
                              "--keep", "--json"], cwd=work, env=env).stdout

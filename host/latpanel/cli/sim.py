@@ -63,6 +63,11 @@ def configure(sim) -> None:
     out.add_argument("--no-modules", action="store_true", help="do not draw the module borders in pictures")
     out.add_argument("--beside-source", action="store_true",
                      help="show the last frame the host sent beside the perceived panel in pictures")
+    live = sim.add_argument_group("live view")
+    live.add_argument("--view", nargs="?", const="127.0.0.1", metavar="ADDR",
+                      help="serve a live view of the panel to a browser at ADDR (HOST or HOST:PORT; default "
+                           "127.0.0.1 and a free port); its URL is the second line on stdout")
+    live.add_argument("--open", action="store_true", help="with --view: open the view in the default browser")
     sim.set_defaults(handler=_sim)
 
 
@@ -142,10 +147,41 @@ def _sim(args) -> int:
             recorder.save(args.record)
 
     duration = None if args.duration is None else int(args.duration * NS)
+    view = None
+    announce = []
     try:
-        pty.run(runner, finish, duration)
+        if args.view:
+            view, url = _start_view(runner, layout, args.view)
+            announce.append(url)
+            if args.open:
+                import webbrowser
+
+                webbrowser.open(url)
+        pty.run(runner, finish, duration, announce)
     except RuntimeError as exc:
         raise RuntimeFailure(str(exc)) from None
     finally:
+        if view is not None:
+            view.stop()
         runner.close()
     return 0
+
+
+def _start_view(runner, layout, address: str):
+    """The live view (latpanel.sim.view) at HOST[:PORT]: (the view, its URL)."""
+    host, _, port = address.rpartition(":") if ":" in address else (address, "", "0")
+    try:
+        port_number = int(port)
+        if not 0 <= port_number <= 65535:
+            raise ValueError
+    except ValueError:
+        raise UserError(f"--view {address}: not HOST or HOST:PORT") from None
+    try:
+        from ..sim.view import View
+    except ImportError as exc:  # aiohttp missing: a broken installation
+        raise RuntimeFailure(f"--view needs aiohttp: {exc}") from None
+    view = View(runner, layout, host or "127.0.0.1", port_number)
+    try:
+        return view, view.start()
+    except OSError as exc:
+        raise RuntimeFailure(f"--view {address}: cannot listen: {exc.strerror or exc}") from None

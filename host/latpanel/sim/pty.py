@@ -89,12 +89,15 @@ class PtyServer:
                 pass
 
 
-def run(runner, finish, duration_ns: int | None = None) -> None:
-    """Serve runner on a new pty until SIGINT/SIGTERM; then finish() writes the outputs."""
+def run(runner, finish, duration_ns: int | None = None, announce=()) -> None:
+    """Serve runner on a new pty until SIGINT/SIGTERM; then finish() writes the outputs. The pty's
+    path is the first line on stdout, the `announce` lines (the view's URL) the next ones."""
     server = PtyServer(runner)
     previous = {s: signal.signal(s, server.stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         print(server.path, flush=True)
+        for line in announce:
+            print(line, flush=True)
         print(f"latpanel sim: serving {runner.layout_path} on {server.path} (SIGINT or SIGTERM ends it)",
               file=sys.stderr, flush=True)
         server.serve(duration_ns)

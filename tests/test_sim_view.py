@@ -1,0 +1,137 @@
+"""`latpanel sim --view` in a real browser: headless Chromium (Debian `chromium`, `chromium-driver`),
+driven by Selenium with the system's browser and driver (nothing is downloaded). A frame of known
+colours goes to the simulator's pty through the Python codec; the page's canvas, read back with
+getImageData at every cell's centre, shows those colours; the page's counters agree with the
+panel's STATS (`latpanel info`); unplugging from the page shows on the page; the browser logs no
+error. Skipped without Chromium, except in CI (CI=true), where its absence is a failure."""
+from __future__ import annotations
+
+import json
+import os
+import select
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import serial
+
+ROOT = Path(__file__).resolve().parents[1]
+CLI = [sys.executable, "-m", "latpanel"]
+CHROMIUM, DRIVER = shutil.which("chromium"), shutil.which("chromedriver")
+PALETTE = np.array([(255, 0, 0), (0, 255, 0), (0, 0, 255), (255, 255, 0), (0, 255, 255), (255, 0, 255),
+                    (255, 255, 255)], np.uint8)  # full-scale channels: the CIE table keeps 0 and 255 exact
+
+if CHROMIUM is None or DRIVER is None:
+    if os.environ.get("CI") == "true":
+        raise RuntimeError("chromium and chromium-driver are needed for the browser test (make setup installs them)")
+    pytest.skip("chromium or chromium-driver not installed", allow_module_level=True)
+webdriver = pytest.importorskip("selenium.webdriver")
+
+
+@pytest.fixture
+def sim_with_view(tmp_path):
+    sim = subprocess.Popen(CLI + ["sim", "--layout", "hex256", "--baud", "2000000", "--view"],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    try:
+        ready, _, _ = select.select([sim.stdout], [], [], 60)
+        assert ready, "latpanel sim printed nothing"
+        lines = [sim.stdout.readline().strip(), sim.stdout.readline().strip()]  # printed together
+        pty, url = lines
+        assert pty.startswith("/dev/") and url.startswith("http://127.0.0.1:"), lines
+        yield pty, url
+    finally:
+        sim.terminate()
+        sim.wait(timeout=60)
+
+
+@pytest.fixture
+def browser():
+    from selenium.webdriver.chrome.service import Service
+
+    options = webdriver.ChromeOptions()
+    options.binary_location = CHROMIUM
+    for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--window-size=1200,900"):
+        options.add_argument(flag)
+    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    driver = webdriver.Chrome(service=Service(DRIVER), options=options)
+    try:
+        yield driver
+    finally:
+        driver.quit()
+
+
+def stats(pty: str) -> dict:
+    r = subprocess.run(CLI + ["info", "--port", pty, "--json", "--timeout", "20"], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout)
+
+
+def send_frame(pty: str, info: dict, cells: np.ndarray) -> None:
+    from latpanel.protocol import StreamDecoder, decode_packet, wire
+    from latpanel.protocol.constants import PixelFormat
+    from latpanel.protocol.frames import frame_packets
+    from latpanel.protocol.messages import Ack, Nak
+
+    packets = frame_packets(5, cells, PixelFormat.RGB888, info["max_payload"])
+    with serial.serial_for_url(pty, timeout=0.05) as link:
+        link.write(b"\x00" + b"".join(wire(msg, 10 + k) for k, msg in enumerate(packets)))
+        decoder, deadline = StreamDecoder(1024), time.monotonic() + 30
+        while time.monotonic() < deadline:
+            for event in decoder.feed(link.read(4096)):
+                if hasattr(event, "type") and event.type >= 0x80:
+                    msg = decode_packet(event)
+                    assert not isinstance(msg, Nak), msg
+                    if isinstance(msg, Ack) and msg.acked_type == packets[-1].TYPE:
+                        return
+    raise AssertionError("no ACK for PRESENT")
+
+
+CENTRE_PIXELS = """
+const v = window.latpanelView, s = v.scale(), g = v.geo;
+const ctx = document.getElementById('panel').getContext('2d');
+return g.cells.map(poly => {
+  const x = poly.reduce((a, p) => a + p[0], 0) / poly.length, y = poly.reduce((a, p) => a + p[1], 0) / poly.length;
+  const d = ctx.getImageData(Math.round(x * s), Math.round((g.height_mm - y) * s), 1, 1).data;
+  return [d[0], d[1], d[2]];
+});
+"""
+
+
+def wait_for(driver, script: str, test, timeout: float = 30.0):
+    deadline = time.monotonic() + timeout
+    while True:
+        value = driver.execute_script(script)
+        if test(value):
+            return value
+        assert time.monotonic() < deadline, f"not reached within {timeout} s: {str(value)[:300]}"
+        time.sleep(0.2)
+
+
+def test_the_view_shows_the_streamed_frame_its_counters_and_an_unplug(sim_with_view, browser):
+    pty, url = sim_with_view
+    first = stats(pty)
+    info = first["info"]
+    n = info["cells_per_module"] * info["module_count"]
+    cells = PALETTE[np.arange(n) % len(PALETTE)]
+    browser.get(url)
+    wait_for(browser, "return window.latpanelView !== undefined && document.getElementById('c-frames_shown') !== null",
+             bool)
+    send_frame(pty, info, cells)
+    got = np.array(wait_for(browser, "return (() => {" + CENTRE_PIXELS + "})()",
+                            lambda px: np.abs(np.array(px, int) - cells.astype(int)).max() <= 8, timeout=60))
+    assert got.shape == (n, 3)
+    after = stats(pty)["stats"]
+    shown = wait_for(browser, "return document.getElementById('c-frames_shown').textContent",
+                     lambda text: text == str(after["frames_shown"]))
+    assert shown == "1" and after["frames_shown"] == 1
+    for key in ("crc_errors", "framing_errors", "naks_sent"):
+        assert browser.execute_script(f"return document.getElementById('c-{key}').textContent") == str(after[key])
+    browser.find_element("id", "unplug").click()
+    wait_for(browser, "return document.getElementById('c-connected').textContent", lambda t: t == "unplugged")
+    errors = [e for e in browser.get_log("browser") if e["level"] == "SEVERE"]
+    assert errors == [], errors
