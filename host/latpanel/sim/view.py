@@ -3,7 +3,7 @@
 An HTTP server in the simulator's process (its own thread and asyncio loop) serves one page
 (`view_static/`, shipped in the package: no CDN, it works offline), the layout's geometry as JSON
 (every Voronoi cell's polygon in mm, the module rectangles, each cell's scan line and chain
-position), and a WebSocket that sends, `rate_hz` times a second, the cells whose perceived colour
+position), and a WebSocket that sends, `rate_hz` (36) times a second, the cells whose perceived colour
 changed since the last message (all of them in the first) and the panel's counters. The page sends
 back what its buttons do: pause (the page stops taking updates; the simulator runs on), and the
 link's faults for demonstrations: a bit-error rate, a byte-drop rate, unplugging and plugging the
@@ -25,6 +25,7 @@ import numpy as np
 STATIC = Path(__file__).with_name("view_static")
 STATIC_FILES = {"/": ("index.html", "text/html"), "/view.js": ("view.js", "application/javascript"),
                 "/view.css": ("view.css", "text/css")}
+RATE_HZ = 36.0  # messages per second: above the 30 a smooth view needs, with room for a busy host
 COUNTERS = ("frames_shown", "frames_received", "frames_dropped", "crc_errors", "frame_crc_errors",
             "framing_errors", "naks_sent", "refresh_hz", "bit_depth", "brightness", "shown_frame_id")
 
@@ -55,7 +56,7 @@ def panel_geometry(layout) -> dict:
 class View:
     """The view of one runner. start() returns the URL once the server listens."""
 
-    def __init__(self, runner, layout, host: str = "127.0.0.1", port: int = 0, rate_hz: float = 30.0) -> None:
+    def __init__(self, runner, layout, host: str = "127.0.0.1", port: int = 0, rate_hz: float = RATE_HZ) -> None:
         self.runner = runner
         self.geometry = json.dumps(panel_geometry(layout))
         self.host, self.port = host, port
@@ -138,6 +139,8 @@ class View:
                     self._command(json.loads(msg.data), state)
 
         listener = asyncio.create_task(commands())
+        loop = asyncio.get_running_loop()
+        due = loop.time()  # a fixed cadence: the work of one message does not lengthen the period
         last = None
         shown = []  # (virtual ns, frames_shown) over the last virtual second: the frame rate
         try:
@@ -154,7 +157,8 @@ class View:
                     update = {"cells": [[int(i), *map(int, cells[i])] for i in changed], "stats": stats}
                     await ws.send_str(json.dumps(update))
                     self.updates_sent += 1
-                await asyncio.sleep(1.0 / self.rate_hz)
+                due = max(due + 1.0 / self.rate_hz, loop.time())
+                await asyncio.sleep(due - loop.time())
         except (ConnectionResetError, RuntimeError):
             pass  # the page went away
         finally:
