@@ -135,3 +135,30 @@ def test_the_view_shows_the_streamed_frame_its_counters_and_an_unplug(sim_with_v
     wait_for(browser, "return document.getElementById('c-connected').textContent", lambda t: t == "unplugged")
     errors = [e for e in browser.get_log("browser") if e["level"] == "SEVERE"]
     assert errors == [], errors
+
+
+def test_the_view_ignores_what_is_not_a_command_and_goes_on(sim_with_view):
+    """Messages on the WebSocket that are not the page's commands (not JSON, not an object, an
+    unknown command, a fault rate out of range) change nothing and do not end the updates."""
+    import asyncio
+
+    import aiohttp
+
+    _, url = sim_with_view
+
+    async def talk() -> int:
+        async with aiohttp.ClientSession() as session:
+            async with session.ws_connect(url + "ws") as ws:
+                for junk in ("{", "[1, 2]", '"pause"', '{"command": "melt"}', '{"command": "ber", "value": 7}',
+                             '{"command": "drop", "value": "x"}', '{"command": "ber", "value": NaN}'):
+                    await ws.send_str(junk)
+                updates = 0
+                for _ in range(10):
+                    msg = await asyncio.wait_for(ws.receive(), 10)
+                    assert msg.type == aiohttp.WSMsgType.TEXT
+                    stats = json.loads(msg.data)["stats"]
+                    assert stats["connected"] and stats["link"]["to_panel"]["bits_flipped"] == 0
+                    updates += 1
+                return updates
+
+    assert asyncio.run(talk()) == 10

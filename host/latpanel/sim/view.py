@@ -136,7 +136,12 @@ class View:
         async def commands() -> None:
             async for msg in ws:
                 if msg.type == WSMsgType.TEXT:
-                    self._command(json.loads(msg.data), state)
+                    try:
+                        cmd = json.loads(msg.data)
+                    except ValueError:
+                        continue  # not a command of the page's: ignored, the view goes on
+                    if isinstance(cmd, dict):
+                        self._command(cmd, state)
 
         listener = asyncio.create_task(commands())
         loop = asyncio.get_running_loop()
@@ -172,8 +177,11 @@ class View:
         if kind == "pause":
             state["paused"] = bool(cmd.get("paused"))
         elif kind in ("ber", "drop"):
-            value = float(cmd.get("value", 0.0))
-            if not 0.0 <= value <= 1.0:
+            try:
+                value = float(cmd.get("value", 0.0))
+            except (TypeError, ValueError):
+                return
+            if not 0.0 <= value <= 1.0:  # also NaN
                 return
             with r.panel_lock:
                 for channel in (r.link.to_panel, r.link.to_host):
