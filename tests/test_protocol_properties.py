@@ -1,8 +1,6 @@
 """Hypothesis properties of the Python codec: round trips, garbage, resynchronisation, bit flips."""
-import importlib.util
 import struct
 import zlib
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,6 +8,7 @@ from cobs import cobs
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from protocol_spec import generate_module
 
 from latpanel.protocol import ProtocolError
 from latpanel.protocol.constants import MIN_PACKET, ErrorCode, MsgType, PixelFormat
@@ -22,20 +21,11 @@ from latpanel.protocol.messages import (
     MESSAGE_CLASSES, FlashWrite, FrameData, Present, Sector, SetLut, Slot, UpdateBegin, decode, encode, wire,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
 SETTINGS = settings(deadline=None, max_examples=60, suppress_health_check=[HealthCheck.too_slow])
 FRAME_ERRORS = {ErrorCode.BAD_CRC, ErrorCode.FRAMING, ErrorCode.OVERSIZE, ErrorCode.SHORT}
 
 
-def _spec():
-    """protocol/vectors/generate.py, the spec as code, as an independent model of the decoder."""
-    spec = importlib.util.spec_from_file_location("generate", ROOT / "protocol/vectors/generate.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-SPEC = _spec()
+SPEC = generate_module()  # protocol/vectors/generate.py, the spec as code: an independent model of the decoder
 
 
 def reference_events(stream, max_payload):

@@ -5,12 +5,12 @@ and name, the trailing variable part of the same kind, the same error codes. The
 hand; this keeps them one fact."""
 from __future__ import annotations
 
-import importlib.util
 import re
 import struct
 from pathlib import Path
 
 import pytest
+from protocol_spec import generate_module
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC_MD = (ROOT / "protocol" / "SPEC.md").read_text(encoding="utf-8")
@@ -23,14 +23,7 @@ ERROR_ROW = re.compile(r"^\| (\d+) \| ([A-Z_]+) \| ", re.M)
 TRAILING_SIZE = {"bytes": "N", "u16[]": "2k", "sectors[]": "12k"}  # generate.py's part -> the table's size
 
 
-def _generate():
-    spec = importlib.util.spec_from_file_location("generate", ROOT / "protocol/vectors/generate.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-GEN = _generate()
+GEN = generate_module()
 
 
 def sections() -> dict[str, tuple[int, str]]:
