@@ -162,3 +162,38 @@ def test_the_view_ignores_what_is_not_a_command_and_goes_on(sim_with_view):
                 return updates
 
     assert asyncio.run(talk()) == 10
+
+
+def test_the_view_of_the_emulated_board_sends_what_it_knows(tmp_path):
+    """--board stm32f4 --view: the emulated board keeps no frame counters of its own (its STATS are
+    the firmware's, over the link): the page gets them as null, and the refresh rate and the cells."""
+    import asyncio
+
+    import aiohttp
+    from firmware_build import make_firmware
+
+    if shutil.which("arm-none-eabi-gcc") is None:
+        pytest.skip("arm-none-eabi-gcc not installed")
+    pytest.importorskip("unicorn")
+    out, _ = make_firmware("stm32f4", "hw_layouts/hex256.json")
+    sim = subprocess.Popen(CLI + ["sim", "--board", "stm32f4", "--image", str(out / "latpanel-full.bin"),
+                                  "--layout", "hex256", "--speed", "0", "--view"],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    try:
+        ready, _, _ = select.select([sim.stdout], [], [], 120)
+        assert ready, "latpanel sim printed nothing"
+        sim.stdout.readline()
+        url = sim.stdout.readline().strip()
+
+        async def three() -> list[dict]:
+            async with aiohttp.ClientSession() as session:
+                async with session.ws_connect(url + "ws") as ws:
+                    return [json.loads((await asyncio.wait_for(ws.receive(), 30)).data) for _ in range(3)]
+
+        updates = asyncio.run(three())
+        assert len(updates[0]["cells"]) == 256
+        stats = updates[-1]["stats"]
+        assert stats["frames_shown"] is None and stats["fps"] is None and stats["refresh_hz"] is not None
+    finally:
+        sim.terminate()
+        sim.wait(timeout=60)

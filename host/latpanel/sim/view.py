@@ -120,7 +120,7 @@ class View:
             stats = r.panel.stats()
             counters = r.link.counters()
             connected = r.link.connected
-        out = {k: stats.get(k, 0) for k in COUNTERS}
+        out = {k: stats.get(k) for k in COUNTERS}  # None: a counter this panel does not keep
         out["now_ns"] = stats.get("now_ns", r.panel.now_ns)
         out["connected"] = bool(connected)
         out["link"] = counters
@@ -154,11 +154,13 @@ class View:
                     cells, stats = self._snapshot()
                     changed = np.arange(len(cells)) if last is None else np.flatnonzero((cells != last).any(axis=1))
                     last = cells
-                    shown.append((stats["now_ns"], stats["frames_shown"]))
-                    while len(shown) > 2 and shown[-1][0] - shown[0][0] > 1_000_000_000:
-                        shown.pop(0)
-                    dt = shown[-1][0] - shown[0][0]
-                    stats["fps"] = (shown[-1][1] - shown[0][1]) * 1e9 / dt if dt > 0 else 0.0
+                    stats["fps"] = None  # unknown where the panel does not count shown frames (--board stm32f4)
+                    if stats["frames_shown"] is not None:
+                        shown.append((stats["now_ns"], stats["frames_shown"]))
+                        while len(shown) > 2 and shown[-1][0] - shown[0][0] > 1_000_000_000:
+                            shown.pop(0)
+                        dt = shown[-1][0] - shown[0][0]
+                        stats["fps"] = (shown[-1][1] - shown[0][1]) * 1e9 / dt if dt > 0 else 0.0
                     update = {"cells": [[int(i), *map(int, cells[i])] for i in changed], "stats": stats}
                     await ws.send_str(json.dumps(update))
                     self.updates_sent += 1

@@ -57,7 +57,8 @@ const LABELS = {
 function showCounters(stats) {
   const rows = Object.keys(LABELS).map(k => {
     let v = stats[k];
-    if (k === "connected") v = v ? "plugged" : "unplugged";
+    if (v === null || v === undefined) v = "–";  // a counter this panel does not keep
+    else if (k === "connected") v = v ? "plugged" : "unplugged";
     else if (k === "now_ns") v = (v / 1e9).toFixed(2);
     else if (typeof v === "number" && !Number.isInteger(v)) v = v.toFixed(1);
     return `<tr><td>${LABELS[k]}</td><td class="v" id="c-${k}">${v}</td></tr>`;
