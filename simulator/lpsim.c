@@ -260,4 +260,5 @@ void lpsim_stats(lpsim_stats_t *out)
     out->bit_depth = st.bit_depth;
     out->brightness = st.brightness;
     out->flags = st.flags;
+    out->credits = st.credits;
 }

@@ -86,6 +86,7 @@ typedef struct {
     uint32_t shown_frame_crc;
     uint16_t shown_frame_id;
     uint8_t bit_depth, brightness, flags;
+    uint8_t credits;              /* free receive buffers: the host's credits as STATS reports them */
 } lpsim_stats_t;
 
 void lpsim_stats(lpsim_stats_t *out);

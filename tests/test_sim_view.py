@@ -129,7 +129,7 @@ def test_the_view_shows_the_streamed_frame_its_counters_and_an_unplug(sim_with_v
     shown = wait_for(browser, "return document.getElementById('c-frames_shown').textContent",
                      lambda text: text == str(after["frames_shown"]))
     assert shown == "1" and after["frames_shown"] == 1
-    for key in ("crc_errors", "framing_errors", "naks_sent"):
+    for key in ("crc_errors", "framing_errors", "naks_sent", "credits"):
         assert browser.execute_script(f"return document.getElementById('c-{key}').textContent") == str(after[key])
     browser.find_element("id", "unplug").click()
     wait_for(browser, "return document.getElementById('c-connected').textContent", lambda t: t == "unplugged")

@@ -105,7 +105,7 @@ class _Stats(ctypes.Structure):
         ("crc_errors", ctypes.c_uint32), ("frame_crc_errors", ctypes.c_uint32), ("framing_errors", ctypes.c_uint32),
         ("naks_sent", ctypes.c_uint32), ("refresh_hz_x100", ctypes.c_uint32), ("shown_frame_crc", ctypes.c_uint32),
         ("shown_frame_id", ctypes.c_uint16), ("bit_depth", ctypes.c_uint8), ("brightness", ctypes.c_uint8),
-        ("flags", ctypes.c_uint8),
+        ("flags", ctypes.c_uint8), ("credits", ctypes.c_uint8),
     ]
 
 
@@ -310,6 +310,7 @@ class SimPanel:
             "bit_depth": s.bit_depth,
             "brightness": s.brightness,
             "flags": s.flags,
+            "credits": s.credits,
             "link_unread": int(self._lib.lpsim_unread()) + len(self._pending),
         }
 

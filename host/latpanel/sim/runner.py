@@ -18,6 +18,7 @@ beside the panel and for tests.
 """
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 from collections import OrderedDict
@@ -99,6 +100,7 @@ class SimRunner:
         self.lag_events = 0
         self.observers: list = []
         self.on_output = None  # called (from the worker) when panel bytes have arrived at the host
+        self._reader_waiting = threading.Event()  # another thread waits for panel_lock (reading())
         self.sent = SentFrames(None if tap_sent is True else int(tap_sent)) if tap_sent else None
         self.panel.on_refresh(self._on_refresh)
 
@@ -136,13 +138,13 @@ class SimRunner:
 
     def disconnect(self) -> None:
         """Unplug the cable: bytes in flight and bytes sent until reconnect() are lost."""
-        with self.panel_lock:
+        with self.reading():
             self.link.disconnect()
         with self._io:
             self._to_send.clear()
 
     def reconnect(self) -> None:
-        with self.panel_lock:
+        with self.reading():
             self.link.reconnect(self.panel.now_ns)
 
     def add_observer(self, fn) -> None:
@@ -188,6 +190,19 @@ class SimRunner:
                     if self.on_output is not None:
                         self.on_output()
 
+    @contextlib.contextmanager
+    def reading(self):
+        """panel_lock for a reader in another thread (the live view): a worker that steps without
+        pause (speed 0, or behind) would otherwise take the lock again at once, every time, and the
+        reader wait for ever; it lets go for a moment after its step while someone waits."""
+        self._reader_waiting.set()
+        try:
+            with self.panel_lock:
+                self._reader_waiting.clear()
+                yield self.panel
+        finally:
+            self._reader_waiting.clear()
+
     def run_for(self, dt_ns: float) -> None:
         self.step(dt_ns)
 
@@ -205,6 +220,8 @@ class SimRunner:
         try:
             v0, w0 = self.panel.now_ns, time.perf_counter_ns()
             while not self._stop.is_set():
+                if self._reader_waiting.is_set():
+                    time.sleep(0.0005)  # the reader takes panel_lock now (reading())
                 if self.speed == 0:
                     self.step(self.slice_ns * 4)
                     continue

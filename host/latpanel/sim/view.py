@@ -27,7 +27,7 @@ STATIC_FILES = {"/": ("index.html", "text/html"), "/view.js": ("view.js", "appli
                 "/view.css": ("view.css", "text/css")}
 RATE_HZ = 36.0  # messages per second: above the 30 a smooth view needs, with room for a busy host
 COUNTERS = ("frames_shown", "frames_received", "frames_dropped", "crc_errors", "frame_crc_errors",
-            "framing_errors", "naks_sent", "refresh_hz", "bit_depth", "brightness", "shown_frame_id")
+            "framing_errors", "naks_sent", "credits", "refresh_hz", "bit_depth", "brightness", "shown_frame_id")
 
 
 def panel_geometry(layout) -> dict:
@@ -115,9 +115,9 @@ class View:
     # ---- the live part
     def _snapshot(self) -> tuple[np.ndarray, dict]:
         r = self.runner
-        with r.panel_lock:
-            cells = np.array(r.panel.perceived_uint8(), np.uint8)
-            stats = r.panel.stats()
+        with r.reading() as panel:
+            cells = np.array(panel.perceived_uint8(), np.uint8)
+            stats = panel.stats()
             counters = r.link.counters()
             connected = r.link.connected
         out = {k: stats.get(k) for k in COUNTERS}  # None: a counter this panel does not keep
@@ -185,7 +185,7 @@ class View:
                 return
             if not 0.0 <= value <= 1.0:  # also NaN
                 return
-            with r.panel_lock:
+            with r.reading():
                 for channel in (r.link.to_panel, r.link.to_host):
                     channel.config = dataclasses.replace(channel.config, **{kind: value})
         elif kind == "unplug":

@@ -49,7 +49,7 @@ function redraw() {
 const LABELS = {
   frames_shown: "frames shown", fps: "frames/s (emulated)", frames_received: "frames received",
   frames_dropped: "frames dropped", crc_errors: "CRC errors", frame_crc_errors: "frame CRC errors",
-  framing_errors: "framing errors", naks_sent: "NAKs sent", refresh_hz: "refresh Hz",
+  framing_errors: "framing errors", naks_sent: "NAKs sent", credits: "credits (free buffers)", refresh_hz: "refresh Hz",
   bit_depth: "bit depth", brightness: "brightness", shown_frame_id: "shown frame id",
   connected: "link", now_ns: "emulated s",
 };
