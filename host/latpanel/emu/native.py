@@ -95,7 +95,7 @@ def sources() -> list[Path]:
     return [here / name for name in SOURCES]
 
 
-def _time(t: int) -> int | None:
+def time_or_none(t: int) -> int | None:
     return None if t == NEVER else t
 
 
@@ -230,10 +230,10 @@ class NativeModels:
                 trace.shift(bytes(bits[e.offset:e.offset + e.nbits]), e.t_ps, e.ps_per_bit)
 
     def next_event(self) -> int | None:
-        return _time(self.fields.native_event_ps)
+        return time_or_none(self.fields.native_event_ps)
 
     def next_change(self) -> int | None:
-        return _time(self.fields.native_due_ps)
+        return time_or_none(self.fields.native_due_ps)
 
 
 def native_of(machine) -> NativeModels:
@@ -254,20 +254,25 @@ class NativePeripheral(Peripheral):
         self.lib = self.native.lib
         super().__init__(machine)
 
+    def _call(self, fn, *args):
+        """Every register-level call goes through here (a facade with more to do after a call,
+        USART1's, overrides it)."""
+        return self.native.call(fn, *args)
+
     def reset(self) -> None:
-        self.native.call(self.lib.lp_native_reset, self.model)
+        self._call(self.lib.lp_native_reset, self.model)
 
     def read(self, offset: int, size: int) -> int:
-        return self.native.call(self.lib.lp_native_read, self.model, offset, size)
+        return self._call(self.lib.lp_native_read, self.model, offset, size)
 
     def write(self, offset: int, size: int, value: int) -> None:
-        self.native.call(self.lib.lp_native_write, self.model, offset, size, value)
+        self._call(self.lib.lp_native_write, self.model, offset, size, value)
 
     def advance(self, now_ps: int) -> None:
-        self.native.call(self.lib.lp_native_advance_model, self.model, now_ps)
+        self._call(self.lib.lp_native_advance_model, self.model, now_ps)
 
     def next_event(self) -> int | None:
-        return _time(self.lib.lp_native_next_event(self.native.ptr, self.model))
+        return time_or_none(self.lib.lp_native_next_event(self.native.ptr, self.model))
 
     def next_change(self) -> int | None:
-        return _time(self.lib.lp_native_next_change(self.native.ptr, self.model))
+        return time_or_none(self.lib.lp_native_next_change(self.native.ptr, self.model))

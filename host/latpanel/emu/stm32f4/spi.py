@@ -3,7 +3,7 @@
 this is its facade (latpanel.emu.native)."""
 from __future__ import annotations
 
-from ..native import SPI1, NativePeripheral, _time
+from ..native import SPI1, NativePeripheral, time_or_none
 
 
 class Spi1(NativePeripheral):
@@ -16,4 +16,4 @@ class Spi1(NativePeripheral):
 
     def frame_end(self) -> int | None:
         """When the frame being shifted ends (TXE refills, BSY clears), or None."""
-        return _time(self.native.call(self.lib.lp_spi_frame_end))
+        return time_or_none(self.native.call(self.lib.lp_spi_frame_end))

@@ -118,20 +118,6 @@ class Usart1(NativePeripheral):
         ring calls back when it runs dry)."""
         self._after()
 
-    # ---- the register block (bus.Peripheral)
-
-    def reset(self) -> None:
-        self._call(self.lib.lp_native_reset, self.model)
-
-    def read(self, offset: int, size: int) -> int:
-        return self._call(self.lib.lp_native_read, self.model, offset, size)
-
-    def write(self, offset: int, size: int, value: int) -> None:
-        self._call(self.lib.lp_native_write, self.model, offset, size, value)
-
-    def advance(self, now_ps: int) -> None:
-        self._call(self.lib.lp_native_advance_model, self.model, now_ps)
-
     # ---- the link
 
     def offer(self, data: bytes) -> None:
