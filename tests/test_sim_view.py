@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import serial
+from test_firmware_qemu import send_frame
 
 ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-m", "latpanel"]
@@ -71,26 +71,6 @@ def stats(pty: str) -> dict:
     return json.loads(r.stdout)
 
 
-def send_frame(pty: str, info: dict, cells: np.ndarray) -> None:
-    from latpanel.protocol import StreamDecoder, decode_packet, wire
-    from latpanel.protocol.constants import PixelFormat
-    from latpanel.protocol.frames import frame_packets
-    from latpanel.protocol.messages import Ack, Nak
-
-    packets = frame_packets(5, cells, PixelFormat.RGB888, info["max_payload"])
-    with serial.serial_for_url(pty, timeout=0.05) as link:
-        link.write(b"\x00" + b"".join(wire(msg, 10 + k) for k, msg in enumerate(packets)))
-        decoder, deadline = StreamDecoder(1024), time.monotonic() + 30
-        while time.monotonic() < deadline:
-            for event in decoder.feed(link.read(4096)):
-                if hasattr(event, "type") and event.type >= 0x80:
-                    msg = decode_packet(event)
-                    assert not isinstance(msg, Nak), msg
-                    if isinstance(msg, Ack) and msg.acked_type == packets[-1].TYPE:
-                        return
-    raise AssertionError("no ACK for PRESENT")
-
-
 CENTRE_PIXELS = """
 const v = window.latpanelView, s = v.scale(), g = v.geo;
 const ctx = document.getElementById('panel').getContext('2d');
@@ -121,7 +101,7 @@ def test_the_view_shows_the_streamed_frame_its_counters_and_an_unplug(sim_with_v
     browser.get(url)
     wait_for(browser, "return window.latpanelView !== undefined && document.getElementById('c-frames_shown') !== null",
              bool)
-    send_frame(pty, info, cells)
+    send_frame(pty, info, 5, cells, timeout=30)  # the QEMU tests' sender: FRAME_DATA + PRESENT, its ACK
     got = np.array(wait_for(browser, "return (() => {" + CENTRE_PIXELS + "})()",
                             lambda px: np.abs(np.array(px, int) - cells.astype(int)).max() <= 8, timeout=60))
     assert got.shape == (n, 3)
