@@ -4,6 +4,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "lp_boot.h"
 #include "lp_core.h"
 #include "lp_device.h"
 #include "lp_display.h"
@@ -12,6 +13,8 @@
 #include "lp_host_drive.h"
 #include "lp_layout.h"
 #include "lp_port.h"
+#include "lp_usb.h"
+#include "lp_usb_host.h"
 #include "virtual_board.h"
 
 /* An engine with nothing to show idles this long before the next scan step (as main.c). */
@@ -32,7 +35,21 @@ static struct {
     int32_t last_frame_id;    /* of the last complete refresh */
     uint8_t *rx;              /* device -> host overflow queue */
     size_t rx_len, rx_cap, rx_head;
+    bool usb;                 /* the link is the USB device (lpsim_usb_attach) */
+    uint32_t usb_attachments;
 } s;
+
+static const lp_usb_identity app_identity = LP_USB_LAYOUT_IDENTITY;
+static const lp_usb_identity boot_identity = {"latpanel bootloader", 0u, LP_USB_BCD_VERSION(LP_BOOT_VERSION)};
+
+/* A program starts: a fresh USB device on the bus, naming that program (lpsim.h). */
+static void usb_program_started(void)
+{
+    if (s.usb) {
+        lp_usb_host_init(lp_host_boot_in_bootloader() ? &boot_identity : &app_identity);
+        s.usb_attachments++;
+    }
+}
 
 uint32_t lpsim_fw_layout_id(void) { return LP_LAYOUT_ID; }
 uint32_t lpsim_fw_cells(void) { return LP_CELLS_TOTAL; }
@@ -53,6 +70,7 @@ static void power_on(void)
     s.current_frame_id = s.last_frame_id = -1;
     s.rx_len = s.rx_head = 0;
     lp_host_boot_power_on();
+    usb_program_started();
 }
 
 /* A firmware reset (RESET, ENTER_BOOTLOADER, BOOT) after the boot ROM restarted the program: the
@@ -64,6 +82,7 @@ static void firmware_reset(void)
     lp_host_drive_cut();
     vb_outputs_off(&s.vb);
     s.current_frame_id = s.last_frame_id = -1;
+    usb_program_started();
 }
 
 int lpsim_flash_file(const char *path) { return lp_host_flash_file(path); }
@@ -149,16 +168,30 @@ size_t lpsim_read(uint8_t *buf, size_t max)
     return n + lp_host_pipe_recv(buf + n, max - n);
 }
 
-static void poll_core(void)
+static bool poll_core(void)
 {
     lp_host_clock_set_us((uint32_t)(lp_host_drive_now_ns() / 1000u));
-    if (lp_host_boot_poll()) {
+    const bool reset = lp_host_boot_poll();
+    if (reset) {
         firmware_reset();
     }
     if (lp_host_pipe_pending() >= DRAIN_AT) {
         drain();
     }
+    return reset;
 }
+
+void lpsim_usb_attach(void)
+{
+    if (s.on && !s.usb) {
+        s.usb = true;
+        usb_program_started();
+    }
+}
+
+uint32_t lpsim_usb_attachments(void) { return s.usb_attachments; }
+
+int lpsim_poll(void) { return s.on && poll_core() ? 1 : 0; }
 
 /* After a scan step: the board's refresh events, with the firmware's view of what it shows. */
 static bool board_events(void)

@@ -95,4 +95,20 @@ typedef struct {
 
 void lpsim_stats(lpsim_stats_t *out);
 
+/* ---- USB: the board's link as its USB device (firmware/src/usb on lp_usb_host.h's controller) ----
+ * lpsim_usb_attach makes the firmware's USB device core the board's link instead of the pipe
+ * (lpsim_write / lpsim_read then carry nothing): the host side drives it through lp_usb_host_*,
+ * which this library exports. A program start (power on, and every firmware reset: RESET,
+ * ENTER_BOOTLOADER, BOOT) attaches a fresh device, as a board's reset drops it off the bus and
+ * the host enumerates it again: lpsim_usb_attachments counts them, so the host side sees that
+ * its device went away. The application's strings name the layout (LP_USB_LAYOUT_IDENTITY), the
+ * bootloader's "latpanel bootloader" (no layout id: it serves whatever image it is given).
+ * Stays attached until lpsim_destroy or lpsim_create. */
+void lpsim_usb_attach(void);
+uint32_t lpsim_usb_attachments(void);
+/* Runs the firmware's main loop once, with no virtual time passing (packet handling takes none in
+ * this model, see the top): what a board's main loop does while the scan interrupt lights the
+ * LEDs, between two USB transactions. Returns 1 when it ended in a firmware reset. */
+int lpsim_poll(void);
+
 #endif /* LPSIM_H */

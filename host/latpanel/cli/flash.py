@@ -142,8 +142,10 @@ def _flash(args) -> int:
     updater = None
     try:
         with Progress("flashing") as progress:
+            # reopen: a USB panel leaves the bus at each reset (into the bootloader and out of it)
             updater = Updater(link, image, name=args.image, port_name=port, force=args.force, boot=not args.no_boot,
-                              progress=progress, hello_timeout=args.timeout, **_device_clock(link))
+                              progress=progress, hello_timeout=args.timeout, **_device_clock(link),
+                              reopen=lambda: open_port(port, args.baud))
             summary = updater.run()
     except KeyboardInterrupt:
         print(_interrupted(updater.state if updater else "application"), file=sys.stderr)
@@ -153,5 +155,7 @@ def _flash(args) -> int:
             link.close()
         except Exception:
             pass
+        if updater is not None:
+            updater.link.close()  # the port opened again after a reset, if it was
     print(json.dumps(summary) if args.json else summary_text(summary))
     return 0

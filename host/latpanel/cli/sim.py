@@ -68,6 +68,13 @@ def configure(sim) -> None:
                       help="serve a live view of the panel to a browser at ADDR (HOST or HOST:PORT; default "
                            "127.0.0.1 and a free port); its URL is the second line on stdout")
     live.add_argument("--open", action="store_true", help="with --view: open the view in the default browser")
+    usb = sim.add_argument_group("USB")
+    usb.add_argument("--usbip", nargs="?", const="127.0.0.1:3240", metavar="HOST:PORT",
+                     help="the board's link is its USB device (the firmware's USB core), served over USB/IP at "
+                          "HOST:PORT (default 127.0.0.1:3240, usbipd's port; port 0: a free one) instead of a pty; "
+                          "the first line on stdout is its URL usbip://HOST:PORT/1-1 for --port, and on Linux "
+                          "`usbip attach -r HOST -b 1-1` makes it a local USB device. The link model options do "
+                          "not apply (the bus has full-speed timing)")
     sim.set_defaults(handler=_sim)
 
 
@@ -94,6 +101,12 @@ def _sim(args) -> int:
         pw, ph = layout.panel_mm
         k = 2 if args.beside_source else 1
         check_picture_size(k * pw * args.scale, ph * args.scale, f"--scale {args.scale:g}")
+    if args.usbip is not None:
+        from ..sim.usbip_export import parse_address
+
+        parse_address(args.usbip)  # UserError (exit 2) before anything is built
+        if args.baud or args.latency or args.ber or args.drop:
+            raise UserError("--baud, --latency, --ber and --drop model the serial link; with --usbip the link is USB")
     panel = None
     if args.board == "stm32f4":
         if args.board_layout:
@@ -147,9 +160,14 @@ def _sim(args) -> int:
             recorder.save(args.record)
 
     duration = None if args.duration is None else int(args.duration * NS)
-    view = None
+    view = usbip = None
     announce = []
     try:
+        if args.usbip is not None:
+            from ..sim import usbip_export
+
+            usbip, url = usbip_export.start(runner, args.usbip, report=True)
+            announce.append(url)
         if args.view:
             view, url = _start_view(runner, layout, args.view)
             announce.append(url)
@@ -157,12 +175,14 @@ def _sim(args) -> int:
                 import webbrowser
 
                 webbrowser.open(url)
-        pty.run(runner, finish, duration, announce)
+        pty.run(runner, finish, duration, announce, use_pty=usbip is None)
     except RuntimeError as exc:
         raise RuntimeFailure(str(exc)) from None
     finally:
         if view is not None:
             view.stop()
+        if usbip is not None:
+            usbip.close()
         runner.close()
     return 0
 

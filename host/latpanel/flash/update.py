@@ -75,9 +75,16 @@ class SlotMap:
 class Link:
     """The port as a byte stream with read(timeout); failures become RuntimeFailure. `port` is a
     stream.transport.Transport (what `latpanel flash` opens: any port form) or a pyserial-like
-    object (write, read(n), a settable timeout, optionally in_waiting), which is wrapped as one."""
+    object (write, read(n), a settable timeout, optionally in_waiting), which is wrapped as one.
 
-    def __init__(self, port, name: str) -> None:
+    `reopen` (a function that opens the port again) is for devices that leave the bus when they
+    reset: a USB panel goes away at ENTER_BOOTLOADER and at BOOT and comes back as a new device
+    (a new tty, a new USB/IP import). When the port goes away, it is opened again for up to
+    `reopen_timeout` seconds; what was being written is lost with the reset, and the requests'
+    resends (Client) carry on. Without it, or when it does not come back, that is a RuntimeFailure."""
+
+    def __init__(self, port, name: str, reopen: Callable[[], object] | None = None,
+                 reopen_timeout: float = 10.0) -> None:
         from ..stream.transport import SerialTransport, Transport, TransportGone
 
         self._gone = TransportGone
@@ -86,20 +93,50 @@ class Link:
         except TransportGone as exc:  # the port went away after it was opened
             raise RuntimeFailure(f"{name}: cannot configure the port: {exc}") from None
         self.name = name
+        self.reopen, self.reopen_timeout = reopen, reopen_timeout
         self.bytes_written = 0
+        self.reopens = 0
+
+    def _reopened(self) -> bool:
+        """The port opened again after it went away (True), or not within reopen_timeout."""
+        if self.reopen is None:
+            return False
+        try:
+            self.transport.close()
+        except Exception:  # it is gone already
+            pass
+        deadline = time.monotonic() + self.reopen_timeout
+        while True:
+            try:
+                self.transport = self.reopen()
+                self.reopens += 1
+                return True
+            except (RuntimeFailure, self._gone, OSError):  # not back yet
+                if time.monotonic() >= deadline:
+                    return False
+                time.sleep(0.05)
 
     def write(self, data: bytes) -> None:
         try:
             self.transport.write(data)
         except self._gone as exc:
-            raise RuntimeFailure(f"{self.name}: cannot write: {exc}") from None
+            if not self._reopened():
+                raise RuntimeFailure(f"{self.name}: cannot write: {exc}") from None
         self.bytes_written += len(data)
 
     def read(self, timeout: float) -> bytes:
         try:
             return self.transport.read(timeout)
         except self._gone as exc:  # the device went away while we waited
-            raise RuntimeFailure(f"{self.name}: cannot read: {exc}") from None
+            if not self._reopened():
+                raise RuntimeFailure(f"{self.name}: cannot read: {exc}") from None
+            return b""
+
+    def close(self) -> None:
+        try:
+            self.transport.close()
+        except Exception:
+            pass
 
 
 class Client:
@@ -254,7 +291,7 @@ class Updater:
                  boot: bool = True, progress: Callable[[int, int], None] | None = None,
                  warn: Callable[[str], None] | None = None, hello_timeout: float = 5.0,
                  reply_timeout: float = 0.5, erase_timeout: float = 10.0, attempts: int = 8,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic, reopen: Callable[[], object] | None = None) -> None:
         self.image = image
         self.name = name
         self.port_name = port_name
@@ -267,7 +304,7 @@ class Updater:
         self.erase_timeout = erase_timeout
         self.attempts = attempts
         self.clock = clock
-        self.link = Link(port, port_name)
+        self.link = Link(port, port_name, reopen, reopen_timeout=max(hello_timeout, 5.0))
         self.client = Client(self.link, clock)
         self.state = "application"
         self.forced = False

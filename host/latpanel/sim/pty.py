@@ -14,6 +14,7 @@ import os
 import select
 import signal
 import sys
+import time
 import tty
 
 
@@ -89,16 +90,20 @@ class PtyServer:
                 pass
 
 
-def run(runner, finish, duration_ns: int | None = None, announce=()) -> None:
+def run(runner, finish, duration_ns: int | None = None, announce=(), use_pty: bool = True) -> None:
     """Serve runner on a new pty until SIGINT/SIGTERM; then finish() writes the outputs. The pty's
-    path is the first line on stdout, the `announce` lines (the view's URL) the next ones."""
-    server = PtyServer(runner)
+    path is the first line on stdout, the `announce` lines (the view's URL) the next ones. Without
+    use_pty (the board's link is its USB device, `--usbip`) there is no pty: the first announce line
+    (the device's usbip:// URL) comes first, and the run only waits for the signal."""
+    server = PtyServer(runner) if use_pty else _NoPty(runner)
     previous = {s: signal.signal(s, server.stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        print(server.path, flush=True)
+        if use_pty:
+            print(server.path, flush=True)
         for line in announce:
             print(line, flush=True)
-        print(f"latpanel sim: serving {runner.layout_path} on {server.path} (SIGINT or SIGTERM ends it)",
+        where = server.path if use_pty else (announce[0] if announce else "USB")
+        print(f"latpanel sim: serving {runner.layout_path} on {where} (SIGINT or SIGTERM ends it)",
               file=sys.stderr, flush=True)
         server.serve(duration_ns)
     finally:
@@ -109,3 +114,24 @@ def run(runner, finish, duration_ns: int | None = None, announce=()) -> None:
             server.close()
             for s, h in previous.items():
                 signal.signal(s, h)
+
+
+class _NoPty:
+    """The serve loop without a pty: the runner runs until stop(), its end, or duration_ns."""
+
+    def __init__(self, runner) -> None:
+        self.runner = runner
+        self._stop = False
+
+    def stop(self, *_args) -> None:
+        self._stop = True
+
+    def serve(self, duration_ns: int | None = None, poll_s: float = 0.01) -> None:
+        self.runner.start()
+        while not self._stop and self.runner.running:
+            if duration_ns is not None and self.runner.now_ns >= duration_ns:
+                break
+            time.sleep(poll_s)
+
+    def close(self) -> None:
+        pass

@@ -23,6 +23,13 @@ class EndpointHalted(Exception):
     the core's "stalled" return code to this."""
 
 
+class DeviceGone(Exception):
+    """Raised by any call when the device has left the bus since the import's bus_reset(): a board
+    that resets drops off USB and comes back as a new device, which the host enumerates again. The
+    server ends the session (the connection closes, as usbipd's does when the exported device is
+    unplugged, and the importer sees a disconnect); the device can then be imported again."""
+
+
 @runtime_checkable
 class UsbDeviceBackend(Protocol):
     def device_descriptor(self) -> bytes:

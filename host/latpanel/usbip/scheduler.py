@@ -14,6 +14,8 @@ completes on a short packet or when full; a NAK (None) waits for the next frame,
 or until it is unlinked. EndpointHalted from the backend completes the URB with -EPIPE, a packet
 larger than asked for with -EOVERFLOW, any other backend exception with -EPROTO (logged). A URB for
 an endpoint that the configuration does not have completes with -ENOENT (usb_submit_urb's answer).
+DeviceGone from the backend (the device left the bus) ends everything: no URB completes, no further
+backend call is made, and `on_gone` (the session's kill) closes the connection.
 
 Unlink (usbip_protocol.rst, "Architecture", the UNLINK diagrams): a URB still queued is removed and
 RET_UNLINK says -ECONNRESET (no RET_SUBMIT follows); one already completed gets RET_UNLINK 0 (its
@@ -29,7 +31,7 @@ from collections import deque
 from collections.abc import Callable
 
 from . import wire
-from .backend import EndpointHalted, UsbDeviceBackend
+from .backend import DeviceGone, EndpointHalted, UsbDeviceBackend
 from .descriptors import BULK, INTERRUPT, Configuration, Endpoint
 from .pacing import FrameClock, FullSpeedPacing
 
@@ -57,8 +59,10 @@ def _is_port_reset(setup: bytes) -> bool:
 
 class UrbScheduler:
     def __init__(self, backend: UsbDeviceBackend, lock: threading.RLock, config: Configuration,
-                 pacing: FullSpeedPacing, send: Callable[[bytes], None], name: str = "usbip") -> None:
-        self.backend, self.pacing, self._send = backend, pacing, send
+                 pacing: FullSpeedPacing, send: Callable[[bytes], None], name: str = "usbip",
+                 on_gone: Callable[[], None] | None = None) -> None:
+        self.backend, self.pacing, self._send, self._on_gone = backend, pacing, send, on_gone
+        self.gone = False
         self._cond = threading.Condition(lock)
         self._endpoints = config.endpoints()
         self._queues: dict[tuple[int, int], deque[_Urb]] = {}
@@ -124,6 +128,17 @@ class UrbScheduler:
         return any(self._queues.values())
 
     def _service(self, clock: FrameClock) -> None:
+        try:
+            self._service_endpoints(clock)
+        except DeviceGone:
+            log.info("usbip: the device left the bus; ending the session")
+            self.gone = True
+            self._stopped = True
+            self._queues.clear()
+            if self._on_gone is not None:
+                self._on_gone()
+
+    def _service_endpoints(self, clock: FrameClock) -> None:
         control = self._queues.get((0, 0))
         while control:
             self._control(control[0])
@@ -167,6 +182,8 @@ class UrbScheduler:
                 self._complete(urb, 0)
                 return
             got = self.backend.control(bytes(cmd.setup), bytes(cmd.data) if cmd.direction == wire.DIR_OUT else b"")
+        except DeviceGone:
+            raise
         except Exception:
             log.exception("backend.control failed")
             self._complete(urb, -EPROTO)
@@ -215,6 +232,8 @@ class UrbScheduler:
         except EndpointHalted:
             self._complete(urb, -wire.EPIPE)
             return True
+        except DeviceGone:
+            raise
         except Exception:
             log.exception("backend transfer on endpoint 0x%02X failed", urb.address)
             self._complete(urb, -EPROTO)

@@ -34,7 +34,7 @@ import queue
 import select
 import socket
 import threading
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 from . import wire
 from .backend import UsbDeviceBackend
@@ -81,7 +81,7 @@ class _Session:
         self.sock, self.device = sock, device
         self._out: queue.SimpleQueue[bytes | None] = queue.SimpleQueue()
         self.scheduler = UrbScheduler(device.backend, device.lock, config, pacing, self._out.put,
-                                      name=f"usbip-{device.busid}")
+                                      name=f"usbip-{device.busid}", on_gone=self.kill)
         self._writer = threading.Thread(target=self._write_loop, name=f"usbip-{device.busid}-tx", daemon=True)
 
     def run(self) -> None:
@@ -150,6 +150,14 @@ class _Reserved:
         pass
 
 
+def _peer(sock: socket.socket) -> str:
+    try:
+        host, port = sock.getpeername()[:2]
+        return f"{host}:{port}"
+    except OSError:
+        return "?"
+
+
 def _close(sock: socket.socket) -> None:
     try:
         sock.close()
@@ -176,6 +184,9 @@ class UsbipServer:
         self._threads: set[threading.Thread] = set()
         self._accept_thread: threading.Thread | None = None
         self._closed = False
+        # on_session(busid, peer "HOST:PORT", attached): an import began (True) or its connection
+        # ended (False); called from the connection's thread (`latpanel sim` reports it on stderr)
+        self.on_session: Callable[[str, str, bool], None] | None = None
 
     # ---- life
     def start(self) -> UsbipServer:
@@ -308,7 +319,19 @@ class UsbipServer:
                 return
             conn.sendall(wire.encode_op_rep_import(record))
             conn.settimeout(None)
-            session.run()
+            peer = _peer(conn)
+            self._report(busid, peer, True)
+            try:
+                session.run()
+            finally:
+                self._report(busid, peer, False)
         finally:
             with self._lock:
                 device.session = None
+
+    def _report(self, busid: str, peer: str, attached: bool) -> None:
+        if self.on_session is not None:
+            try:
+                self.on_session(busid, peer, attached)
+            except Exception:  # a report must never end a session
+                log.exception("usbip: on_session failed")
