@@ -9,15 +9,20 @@ from pathlib import Path
 from latpanel.stream import discovery
 
 ROOT = Path(__file__).resolve().parent.parent
+# the real scans, taken before any test patches them (a test may narrow its view twice)
+REAL_SIM_PTYS, REAL_SIM_USBIP = discovery.sim_ptys, discovery.sim_usbip_devices
 
 
-def only_own_simulators(monkeypatch, *ptys: str) -> None:
-    """--port auto and `latpanel ports` (in-process) see the given ptys of this test's own `latpanel
-    sim` processes, still found by the real /proc scan, and nothing else."""
-    real = discovery.sim_ptys
+def only_own_simulators(monkeypatch, *ports: str) -> None:
+    """--port auto and `latpanel ports` (in-process) see the given ports of this test's own `latpanel
+    sim` processes (ptys, and the usbip:// URLs of `--usbip` ones), still found by the real /proc
+    scans, and nothing else (no serial port, HID or USB device of the machine)."""
+    real_ptys, real_usbip = REAL_SIM_PTYS, REAL_SIM_USBIP
     monkeypatch.setattr(discovery, "serial_ports", lambda: [])
     monkeypatch.setattr(discovery, "hid_devices", lambda: [])
-    monkeypatch.setattr(discovery, "sim_ptys", lambda: [p for p in real() if p["port"] in ptys])
+    monkeypatch.setattr(discovery, "usb_devices", lambda: [])
+    monkeypatch.setattr(discovery, "sim_ptys", lambda: [p for p in real_ptys() if p["port"] in ports])
+    monkeypatch.setattr(discovery, "sim_usbip_devices", lambda: [p for p in real_usbip() if p["port"] in ports])
 
 
 def start_sim(layout, *extra: str) -> tuple[subprocess.Popen, str]:

@@ -42,7 +42,7 @@ def test_info_json_gives_the_firmware_version_as_text_and_port_auto_finds_the_on
 
 
 def test_info_port_auto_refuses_when_no_device_answers(capsys, monkeypatch):
-    for name in ("serial_ports", "hid_devices", "sim_ptys"):
+    for name in ("serial_ports", "hid_devices", "sim_ptys", "usb_devices", "sim_usbip_devices"):
         monkeypatch.setattr(discovery, name, lambda: [])
     assert main(["info", "--port", "auto"]) == 1  # nothing there: a failure, not bad input
     assert "no device answered" in capsys.readouterr().err

@@ -197,8 +197,8 @@ def test_port_auto_takes_the_one_device_of_the_images_board(monkeypatch):
 
     boards = {"/dev/a": 2, "/dev/b": 1, "/dev/c": None}
     monkeypatch.setattr(discovery, "serial_ports", lambda: [{"port": p} for p in boards])
-    monkeypatch.setattr(discovery, "sim_ptys", lambda: [])
-    monkeypatch.setattr(discovery, "hid_devices", lambda: [])
+    for name in ("sim_ptys", "hid_devices", "usb_devices", "sim_usbip_devices"):
+        monkeypatch.setattr(discovery, name, lambda: [])
     bauds = set()
 
     def probe(port, timeout=0.5, baud=2_000_000):

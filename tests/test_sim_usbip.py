@@ -202,3 +202,40 @@ def test_stream_reconnects_when_the_server_goes_away_and_comes_back():
         for x in (server, a, b_server, b):
             if x is not None:
                 x.close()
+
+
+def test_port_auto_finds_simulated_usb_boards_by_layout_id_and_refuses_two(monkeypatch, capsys):
+    """Two `latpanel sim --usbip` boards of different layouts: `ports` lists both with their layout
+    ids (found through /proc, as their ptys are), --port auto streams to the one of the layout;
+    a second board of that layout makes it ambiguous: exit 2, nothing streamed."""
+    from own_ports import only_own_simulators
+
+    procs = []
+    try:
+        hexa, hex_url = start_sim(HEX256, "--usbip", "127.0.0.1:0")
+        procs.append(hexa)
+        quad, quad_url = start_sim(QUAD1024, "--usbip", "127.0.0.1:0")
+        procs.append(quad)
+        only_own_simulators(monkeypatch, hex_url, quad_url)
+        assert main(["ports", "--json"]) == 0
+        listed = {p["port"]: p for p in json.loads(capsys.readouterr().out)}
+        assert listed[hex_url]["layout_id"] == load_layout(str(HEX256)).layout_id
+        assert listed[quad_url]["layout_id"] == load_layout(str(QUAD1024)).layout_id
+
+        status, _, err = run_cli(capsys, "stream", "pattern:bars", "--port", "auto", "--layout", QUAD1024,
+                                 "--frames", "1", "--keep")
+        assert status == 0, err
+        got = {u: json.loads(cli("info", "--port", u, "--json").stdout)["stats"]["frames_received"]
+               for u in (hex_url, quad_url)}
+        assert got[quad_url] >= 1 and got[hex_url] == 0, got
+
+        second, second_url = start_sim(QUAD1024, "--usbip", "127.0.0.1:0")
+        procs.append(second)
+        only_own_simulators(monkeypatch, hex_url, quad_url, second_url)
+        status, _, err = run_cli(capsys, "stream", "pattern:bars", "--port", "auto", "--layout", QUAD1024,
+                                 "--frames", "1")
+        assert status == 2 and "2 panels have layout id" in err, err
+        assert json.loads(cli("info", "--port", second_url, "--json").stdout)["stats"]["frames_received"] == 0
+    finally:
+        for p in procs:
+            stop(p)

@@ -159,7 +159,7 @@ def test_latpanel_ports_lists_what_a_usbip_server_exports(server, capsys, monkey
     from latpanel.cli import main
     from latpanel.stream import discovery
 
-    for name in ("serial_ports", "sim_ptys", "hid_devices"):
+    for name in ("serial_ports", "sim_ptys", "hid_devices", "usb_devices", "sim_usbip_devices"):
         monkeypatch.setattr(discovery, name, lambda: [])
     assert main(["ports", "--json", "--usbip", f"{HOST}:{server.port}", "--usbip", f"{HOST}:1"]) == 0
     listed = {p["port"]: p for p in json.loads(capsys.readouterr().out)}

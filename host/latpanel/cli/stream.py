@@ -73,9 +73,17 @@ def configure(st) -> None:
 
 def configure_ports(ports) -> None:
     """The `latpanel ports` parser's options and handler."""
-    ports.description = ("List serial ports, the ptys of running `latpanel sim` processes and HID devices, with "
-                         "VID/PID/serial; each one that answers HELLO within --timeout also shows its board and "
-                         "layout id (vendor-defined HID devices only are probed).")
+    ports.description = ("List serial ports, the ptys of running `latpanel sim` processes, HID devices and latpanel "
+                         "USB panels, with VID/PID/serial; each one that answers HELLO within --timeout also shows "
+                         "its board and layout id (vendor-defined HID devices only are probed). A USB panel (the "
+                         "firmware's VID:PID) is one group: its serial number (the chip's UID) and the port to "
+                         "pass to --port for each of its interfaces, the CDC tty (usb-cdc), the vendor bulk "
+                         "interface (usb-bulk, usb:VID:PID:SERIAL) and HID (usb-hid, hid:VID:PID:SERIAL); it is "
+                         "probed once, through the first of them that opens, and listed with the reason when it "
+                         "does not answer. What keeps devices from being listed or opened (no hidapi, no libusb, "
+                         "no permission: with the udev rule to install) is one line each on stderr. --json: one "
+                         "object per port; a USB panel's ports share \"device\" (VID:PID:SERIAL) and the probe's board "
+                         "and layout id are on the one that answered.")
     ports.add_argument("--json", action="store_true", help="print a JSON list")
     ports.add_argument("--timeout", type=positive(float), default=0.5, metavar="S",
                        help="seconds each port has to answer HELLO (default 0.5)")
@@ -401,21 +409,74 @@ def _stream(args) -> int:
 def _ports(args) -> int:
     from ..stream.discovery import discover
 
-    ports = discover(args.timeout, tuple(args.also), usbip=tuple(args.usbip))
+    notes: list[str] = []
+    ports = discover(args.timeout, tuple(args.also), usbip=tuple(args.usbip), notes=notes)
+    for line in notes:
+        print(f"latpanel: note: {line}", file=sys.stderr)
     if args.json:
         print(json.dumps(ports, indent=2))
         return 0
     if not ports:
-        print("no serial ports or HID devices")
+        print("no serial ports, HID or USB devices")
         return 0
-    print(f"{'PORT':<24} {'KIND':<6} {'VID:PID':<9} {'SERIAL':<14} DESCRIPTION: PANEL")
-    for p in ports:
-        ids = f"{p['vid']}:{p['pid']}" if p["vid"] else "-"
-        if p.get("mode") == "bootloader":
-            panel = f"{p['board']}, in its bootloader (latpanel info --port {p['port']} tells more)"
-        elif p["layout_id"]:
-            panel = f"{p['board']}, layout {p['layout_id']}, {p['cells']} cells"
-        else:
-            panel = "no answer"
-        print(f"{p['port']:<24} {p['kind']:<6} {ids:<9} {p['serial'] or '-':<14} {p['description'] or '-'}: {panel}")
+    print("\n".join(ports_table(ports)))
     return 0
+
+
+USB_FUNCTIONS = {"usb-cdc": "CDC-ACM", "usb-bulk": "vendor bulk", "usb-hid": "HID"}
+
+
+def ports_table(ports: list[dict]) -> list[str]:
+    """`latpanel ports`' lines: a header, a row per port; the interfaces of one USB panel (ports of
+    one "device", which discover() lists together) indented under a line that names the panel."""
+    def panel(p) -> str | None:
+        if p.get("mode") == "bootloader":
+            return f"{p['board']}, in its bootloader (latpanel info --port {p['port']} tells more)"
+        if p["layout_id"]:
+            return f"{p['board']}, layout {p['layout_id']}, {p['cells']} cells"
+        return None
+
+    from itertools import takewhile
+
+    rows: list = []  # (indent, port, its last column), or a group's line
+    k = 0
+    while k < len(ports):
+        p = ports[k]
+        group = list(takewhile(lambda q: p.get("device") and q.get("device") == p["device"], ports[k:]))
+        if not group:
+            rows.append(("", p, f"{p['description'] or '-'}: {panel(p) or p.get('error') or 'no answer'}"))
+            k += 1
+            continue
+        answered = next((q for q in group if q["board_id"] is not None), None)
+        tried = next((q for q in reversed(group) if q.get("error")), None)  # where the probe ended
+        if answered:
+            state = f"{panel(answered)} (answered on {answered['port']})"
+        elif tried:
+            why = tried["error"] if tried["port"] in tried["error"] else f"{tried['port']}: {tried['error']}"
+            state = why if why.startswith("no answer") else f"no answer ({why})"
+        else:
+            state = "not probed"
+        product = next((q["description"] for q in group if q.get("description")), None)
+        rows.append(f"USB panel {p['vid']}:{p['pid']} serial {p['serial']}"
+                    f"{f' ({product})' if product else ''}: {state}")
+        for q in group:
+            what = USB_FUNCTIONS.get(q["kind"], q["kind"])
+            if q is answered:
+                what += ": answered"
+            elif q.get("error"):
+                what += f": {q['error']}"
+            rows.append(("  ", q, what))
+        k += len(group)
+    table = [r for r in rows if isinstance(r, tuple)]
+    wport = max([24] + [len(i) + len(q["port"]) for i, q, _ in table])
+    wkind = max([6] + [len(q["kind"]) for _, q, _ in table])
+    wser = max([14] + [len(q["serial"] or "-") for _, q, _ in table])
+    lines = [f"{'PORT':<{wport}} {'KIND':<{wkind}} {'VID:PID':<9} {'SERIAL':<{wser}} DESCRIPTION: PANEL"]
+    for r in rows:
+        if isinstance(r, str):
+            lines.append(r)
+            continue
+        indent, q, text = r
+        ids = f"{q['vid']}:{q['pid']}" if q["vid"] else "-"
+        lines.append(f"{indent + q['port']:<{wport}} {q['kind']:<{wkind}} {ids:<9} {q['serial'] or '-':<{wser}} {text}")
+    return lines
