@@ -52,7 +52,7 @@ COMMANDS = (
     ("info", "info", "configure", "show a panel's INFO and STATS"),
     ("sim", "sim", "configure", "run a simulated panel on a pseudo-terminal"),
     ("stream", "stream", "configure", "stream pictures, video, a camera or test patterns to a panel"),
-    ("ports", "stream", "configure_ports", "list serial ports, HID and USB devices and simulators, and the panels among them"),
+    ("ports", "stream", "configure_ports", "list serial, HID and USB ports, and the panels among them"),
     ("flash", "flash", "configure", "install a firmware image (.lpfw) on a panel"),
 )
 
