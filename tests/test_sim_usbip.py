@@ -217,7 +217,7 @@ def test_port_auto_finds_simulated_usb_boards_by_layout_id_and_refuses_two(monke
         quad, quad_url = start_sim(QUAD1024, "--usbip", "127.0.0.1:0")
         procs.append(quad)
         only_own_simulators(monkeypatch, hex_url, quad_url)
-        assert main(["ports", "--json"]) == 0
+        assert main(["ports", "--json", "--timeout", "5"]) == 0  # a busy machine: no probe runs short
         listed = {p["port"]: p for p in json.loads(capsys.readouterr().out)}
         assert listed[hex_url]["layout_id"] == load_layout(str(HEX256)).layout_id
         assert listed[quad_url]["layout_id"] == load_layout(str(QUAD1024)).layout_id

@@ -189,18 +189,17 @@ def _sim(args) -> int:
 
 def _start_view(runner, layout, address: str):
     """The live view (latpanel.sim.view) at HOST[:PORT]: (the view, its URL)."""
-    host, _, port = address.rpartition(":") if ":" in address else (address, "", "0")
+    from ..address import host_port
+
     try:
-        port_number = int(port)
-        if not 0 <= port_number <= 65535:
-            raise ValueError
+        host, port_number = host_port(address, 0)
     except ValueError:
         raise UserError(f"--view {address}: not HOST or HOST:PORT") from None
     try:
         from ..sim.view import View
     except ImportError as exc:  # aiohttp missing: a broken installation
         raise RuntimeFailure(f"--view needs aiohttp: {exc}") from None
-    view = View(runner, layout, host or "127.0.0.1", port_number)
+    view = View(runner, layout, host, port_number)
     try:
         return view, view.start()
     except OSError as exc:

@@ -18,18 +18,13 @@ BUSID = "1-1"
 
 def parse_address(address: str) -> tuple[str, int]:
     """HOST[:PORT] (port 3240 when left out; 0 is a free port) -> (host, port); UserError otherwise."""
+    from ..address import host_port
     from ..usbip import wire
 
-    host, sep, port = address.rpartition(":")
-    if not sep:
-        host, port = address, str(wire.USBIP_PORT)
     try:
-        number = int(port)
-        if not 0 <= number <= 65535:
-            raise ValueError
+        return host_port(address, wire.USBIP_PORT)
     except ValueError:
         raise UserError(f"--usbip {address}: not HOST or HOST:PORT") from None
-    return host or "127.0.0.1", number
 
 
 class _Held:

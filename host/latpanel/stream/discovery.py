@@ -95,10 +95,12 @@ def serial_ports() -> list[dict]:
     return out
 
 
-def sim_ptys() -> list[dict]:
-    out = []
+def sim_processes():
+    """(pid, argv, [(fd, what it points at)]) of each running `latpanel sim` process of this user,
+    in pid order: the /proc scan that finds simulators' ptys here and their USB/IP servers'
+    sockets (sim_usbip.py). A process that ends while it is read is left out."""
     me = os.getuid()
-    for pid in (d for d in os.listdir("/proc") if d.isdigit()):
+    for pid in sorted((d for d in os.listdir("/proc") if d.isdigit()), key=int):
         try:
             if os.stat(f"/proc/{pid}").st_uid != me:
                 continue
@@ -106,21 +108,21 @@ def sim_ptys() -> list[dict]:
                 argv = [a.decode(errors="replace") for a in f.read().split(b"\0") if a]
             if not _is_sim(argv):
                 continue
-            for fd in os.listdir(f"/proc/{pid}/fd"):
-                if int(fd) < 3:
-                    continue
-                target = os.readlink(f"/proc/{pid}/fd/{fd}")
-                if re.fullmatch(r"/dev/pts/\d+", target):
-                    out.append({"kind": "serial", "port": target, "vid": None, "pid": None, "serial": None,
-                                "description": f"latpanel sim (pid {pid})"})
+            fds = [(int(fd), os.readlink(f"/proc/{pid}/fd/{fd}")) for fd in os.listdir(f"/proc/{pid}/fd")]
         except (OSError, ValueError):
             continue
-    seen, unique = set(), []
-    for p in out:
-        if p["port"] not in seen:
-            seen.add(p["port"])
-            unique.append(p)
-    return unique
+        yield pid, argv, fds
+
+
+def sim_ptys() -> list[dict]:
+    out, seen = [], set()
+    for pid, _argv, fds in sim_processes():
+        for fd, target in fds:
+            if fd >= 3 and re.fullmatch(r"/dev/pts/\d+", target) and target not in seen:
+                seen.add(target)
+                out.append({"kind": "serial", "port": target, "vid": None, "pid": None, "serial": None,
+                            "description": f"latpanel sim (pid {pid})"})
+    return out
 
 
 def _is_sim(argv: list[str]) -> bool:
@@ -235,13 +237,13 @@ def usbip_devices(servers: tuple = (), quiet: bool = False) -> list[dict]:
     """The devices each USB/IP server ("HOST[:PORT]", usbipd's 3240 by default) exports, as
     usbip:// ports (the transport picks the interface: CDC, else vendor bulk, else HID). A server
     that cannot be reached is listed as such, with no port to probe; with quiet it is left out."""
+    from ..address import host_port
     from ..usbip import client, wire
 
     out = []
     for server in servers:
-        host, _, tcp = server.rpartition(":") if ":" in server else (server, "", "")
         try:
-            where = (host, int(tcp) if tcp else wire.USBIP_PORT)
+            where = host_port(server, wire.USBIP_PORT)
         except ValueError:
             raise UserError(f"--usbip {server}: expected HOST[:PORT]") from None
         try:

@@ -11,15 +11,8 @@ apart (an HTTP server is no USB/IP server: discovery drops it).
 from __future__ import annotations
 
 import ipaddress
-import os
 
 LISTEN = "0A"  # include/net/tcp_states.h TCP_LISTEN, as /proc/net/tcp prints it
-
-
-def _is_usbip_sim(argv: list[str]) -> bool:
-    from .discovery import _is_sim
-
-    return _is_sim(argv) and any(a == "--usbip" or a.startswith("--usbip=") for a in argv)
 
 
 def _listening() -> dict[int, tuple[str, int]]:
@@ -51,26 +44,20 @@ def _listening() -> dict[int, tuple[str, int]]:
 def sim_usbip_servers() -> list[str]:
     """"HOST:PORT" ("[HOST]:PORT" for IPv6) of every TCP socket a `latpanel sim --usbip` process
     of this user listens on, in pid order."""
-    me = os.getuid()
+    from .discovery import sim_processes
+
     listening = None
     found: list[str] = []
-    for pid in sorted((d for d in os.listdir("/proc") if d.isdigit()), key=int):
-        try:
-            if os.stat(f"/proc/{pid}").st_uid != me:
-                continue
-            with open(f"/proc/{pid}/cmdline", "rb") as f:
-                argv = [a.decode(errors="replace") for a in f.read().split(b"\0") if a]
-            if not _is_usbip_sim(argv):
-                continue
-            if listening is None:
-                listening = _listening()
-            for fd in os.listdir(f"/proc/{pid}/fd"):
-                target = os.readlink(f"/proc/{pid}/fd/{fd}")
-                if target.startswith("socket:[") and int(target[8:-1]) in listening:
-                    host, port = listening[int(target[8:-1])]
-                    name = f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
-                    if name not in found:
-                        found.append(name)
-        except (OSError, ValueError):  # the process ended, or is not ours to look into
+    for _pid, argv, fds in sim_processes():
+        if not any(a == "--usbip" or a.startswith("--usbip=") for a in argv):
             continue
+        if listening is None:
+            listening = _listening()
+        for _fd, target in fds:
+            inode = int(target[8:-1]) if target.startswith("socket:[") else None
+            if inode in listening:
+                host, port = listening[inode]
+                name = f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
+                if name not in found:
+                    found.append(name)
     return found

@@ -49,6 +49,7 @@ OUT_IN_FLIGHT = 4
 IN_IN_FLIGHT = 4
 CONNECT_TIMEOUT_S = 5.0
 CONTROL_TIMEOUT_S = 2.0
+BUSY_WAIT_S = 1.0  # a device held by a client that has just closed: the server releases it within ms
 PUMP_S = 0.005  # a write that waits for the device takes in what the device sent this often
 
 SET_LINE_CODING, SET_CONTROL_LINE_STATE = 0x20, 0x22  # CDC PSTN 1.2 table 13
@@ -233,12 +234,18 @@ class UsbipTransport(Transport):
 
 def open_usbip(port: str, write_timeout: float = 2.0) -> UsbipTransport:
     host, tcp_port, busid, wanted = parse_usbip_url(port)
-    try:
-        device = UsbipDevice.open(host, busid, tcp_port, timeout=CONNECT_TIMEOUT_S)
-    except ImportRefused:
-        raise PortUnavailable(f"cannot open {port}: {_busid_problem(host, tcp_port, busid)}") from None
-    except (OSError, wire.WireError, UsbipError) as exc:
-        raise PortUnavailable(f"cannot open {port}: {exc}") from None
+    deadline = time.monotonic() + BUSY_WAIT_S
+    while True:
+        try:
+            device = UsbipDevice.open(host, busid, tcp_port, timeout=CONNECT_TIMEOUT_S)
+            break
+        except ImportRefused:
+            in_use, problem = _busid_problem(host, tcp_port, busid)
+            if not in_use or time.monotonic() >= deadline:
+                raise PortUnavailable(f"cannot open {port}: {problem}") from None
+            time.sleep(0.05)  # a client that just let go: the server is still releasing it
+        except (OSError, wire.WireError, UsbipError) as exc:
+            raise PortUnavailable(f"cannot open {port}: {exc}") from None
     try:
         head = device.control(setup_packet(REQ_IN, GET_DESCRIPTOR, CONFIGURATION << 8, 0, 9), 9, CONTROL_TIMEOUT_S)
         if len(head) < 4:
@@ -274,11 +281,12 @@ def open_usbip(port: str, write_timeout: float = 2.0) -> UsbipTransport:
     return UsbipTransport(device, kind, intf, port, write_timeout)
 
 
-def _busid_problem(host: str, tcp_port: int, busid: str) -> str:
+def _busid_problem(host: str, tcp_port: int, busid: str) -> tuple[bool, str]:
+    """(whether busid exists and is held by another client, why the import was refused)."""
     try:
         busids = [d.busid for d in list_devices(host, tcp_port, timeout=CONNECT_TIMEOUT_S)]
     except (OSError, wire.WireError, socket.timeout):
-        return f"the server refused to export {busid}"
+        return False, f"the server refused to export {busid}"
     if busid in busids:
-        return f"{busid} is in use by another client"
-    return f"no device {busid} there (it exports: {', '.join(busids) or 'nothing'})"
+        return True, f"{busid} is in use by another client"
+    return False, f"no device {busid} there (it exports: {', '.join(busids) or 'nothing'})"
