@@ -189,6 +189,45 @@ def test_closing_the_server_disconnects_the_client(fake):
     d.close()
 
 
+class ResettingDevice(FakeDevice):
+    """A device that leaves the bus (DeviceGone) once `gone` is set, until its next bus reset, as
+    a board does when it resets: calls after it are counted, so none may reach it."""
+
+    def __init__(self):
+        super().__init__()
+        self.gone = False
+        self.calls_while_gone = 0
+
+    def bus_reset(self):
+        self.gone = False
+        super().bus_reset()
+
+    def transfer_in(self, ep, max_len):
+        if self.gone:
+            from latpanel.usbip.backend import DeviceGone
+
+            self.calls_while_gone += 1
+            raise DeviceGone("reset")
+        return super().transfer_in(ep, max_len)
+
+
+def test_a_device_that_leaves_the_bus_ends_the_import_and_can_be_imported_again():
+    device = ResettingDevice()
+    with UsbipServer([device], host=HOST, port=0) as srv:
+        d = UsbipDevice.open(HOST, "1-1", srv.port)
+        pending = d.submit(0x82, wire.DIR_IN, 64)
+        wait_until(lambda: device.naks.get(0x82, 0) >= 1, "polled")
+        device.gone = True
+        assert pending.wait(20)
+        with pytest.raises(Disconnected):  # no RET_SUBMIT: the connection closed under it
+            pending.check()
+        d.close()
+        assert device.calls_while_gone == 1  # the scheduler stopped at the first DeviceGone
+        wait_until(lambda: srv.devices["1-1"].session is None, "released by the server")
+        with UsbipDevice.open(HOST, "1-1", srv.port) as again:  # a new import: bus reset, the device back
+            assert again.bulk_out(0x02, b"back") == 4 and again.bulk_in(0x82, 64) == b"back"
+
+
 # ---- the raw bytes of the server's replies, and RET_UNLINK 0
 
 def recv_exact(sock, n):
