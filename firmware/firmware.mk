@@ -42,10 +42,12 @@ FW_CC := arm-none-eabi-gcc
 # The scan interrupt's functions (LP_PORT_SCAN_CODE, lp_port.h) run from SRAM: copied there with
 # .data at start-up, they fetch without the flash's 5 wait states at 168 MHz (RM0090 3.5.1), which
 # the ART cache hides for straight-line code but not for the scan's branches between files.
-# LP_PORT_LINK_BREAKS=0: USART1 never knows where bytes were lost (lp_port.h), so the core's HID
-# break handling is compiled out.
+# LP_PORT_LINK_BREAKS stays 1 (lp_port.h): the application's USB link tells where bytes were lost
+# (a HID report with a bad count); USART1 never does (the bootloader's take_break is false).
+# LP_USB_WITH_VENDOR=0: OTG_FS has three IN endpoints besides EP0, CDC (two) and HID (one) take
+# them all, so the vendor bulk interface is not built (firmware/ports/stm32f4/usb_otg_fs.c).
 FW_CFLAGS := -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -Os -ffunction-sections \
-             -fdata-sections $(FW_WARN) -DLP_BOOT_WRITE_WINDOW=1u -DLP_PORT_LINK_BREAKS=0 \
+             -fdata-sections $(FW_WARN) -DLP_BOOT_WRITE_WINDOW=1u -DLP_USB_WITH_VENDOR=0 \
              -D'LP_PORT_SCAN_CODE=__attribute__((section(".ramfunc")))' $(STM32_CFLAGS)
 FW_LDSCRIPT := firmware/ports/stm32f4/stm32f4.ld
 FW_BOOT_LDSCRIPT := firmware/ports/stm32f4/boot.ld

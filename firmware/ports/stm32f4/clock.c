@@ -1,6 +1,7 @@
 /* Clock tree: 168 MHz SYSCLK from the 8 MHz HSE crystal through the main PLL
- * (M = 8, N = 336, P = 2; Q = 7 gives 48 MHz for a future USB port), AHB /1, APB1 /4 (42 MHz,
- * timers 84 MHz), APB2 /2 (84 MHz), flash 5 wait states with prefetch and caches.
+ * (M = 8, N = 336, P = 2; Q = 7: the VCO's 336 MHz / 7 is exactly 48 MHz for OTG_FS, usb_otg_fs.c),
+ * AHB /1, APB1 /4 (42 MHz, timers 84 MHz), APB2 /2 (84 MHz), flash 5 wait states with prefetch and
+ * caches.
  *
  * Every wait is bounded and carries on: no crystal -> the PLL from HSI (16 MHz RC, M = 16), a PLL
  * that does not lock -> HSI alone at 16 MHz on every bus. The result is in lp_stm32_clock, and the

@@ -9,7 +9,12 @@
  * it arrives, and the ring's write position is LP_STM32_RX_RING - NDTR. A reader that lets the
  * DMA lap it (the main loop more than 20 ms behind the link) finds older bytes overwritten: the
  * decoder then sees CRC or framing errors, which STATS counts (lp_port.h: nothing lost silently).
- * QEMU 7.2's netduinoplus2 has no DMA controller: there the receive interrupt fills the ring. */
+ * QEMU 7.2's netduinoplus2 has no DMA controller: there the receive interrupt fills the ring.
+ *
+ * lp_port_link_* are USART1's, unless the application has put its links (links.c: USART1 and USB)
+ * in lp_stm32_link_other, which it does while a USB host is there. USART1 cannot tell where bytes
+ * were lost (an overrun is counted, and the decoder's CRC finds the damage): it never reports a
+ * break. */
 #include "lp_port.h"
 #include "stm32f4_port.h"
 #include "stm32f4_regs.h"
@@ -38,10 +43,10 @@ volatile lp_stm32_link_counters lp_stm32_link;
 static uint8_t rx_ring[LP_STM32_RX_RING]; /* in SRAM: DMA cannot reach the CCM (RM0090 2.3.1) */
 static bool rx_by_dma;
 static volatile uint32_t rx_head; /* the interrupt's write position (no DMA) */
-static volatile uint32_t rx_tail; /* written by lp_port_link_read only */
+static volatile uint32_t rx_tail; /* written by lp_stm32_usart_read only */
 
 /* Where the next received byte goes. */
-static uint32_t rx_write_position(void)
+static inline __attribute__((always_inline)) uint32_t rx_write_position(void)
 {
     if (rx_by_dma) {
         /* NDTR counts LP_STM32_RX_RING .. 1 and reloads after the last byte (10.3.9) */
@@ -51,7 +56,7 @@ static uint32_t rx_write_position(void)
 }
 
 /* The ring was full: USART1's interrupt is off in the NVIC and the byte waits in DR until
- * lp_port_link_read has made room. Set by the interrupt, cleared by lp_port_link_read, never both
+ * lp_stm32_usart_read has made room. Set by the interrupt, cleared by lp_stm32_usart_read, never both
  * at once: the interrupt cannot run while it is set. */
 static volatile bool rx_held;
 #define USART1_NVIC_BIT (1u << (IRQ_USART1 & 31u))
@@ -89,11 +94,16 @@ void lp_stm32_usart1_irq(void)
     }
 }
 
-size_t lp_port_link_read(uint8_t *buf, size_t max)
+/* The ring's bytes: lp_stm32_usart_read's, and lp_port_link_read's own copy (the idle main loop
+ * comes through here at every scan slot: no call more than the UART-only port made). */
+static inline __attribute__((always_inline)) size_t ring_read(uint8_t *buf, size_t max)
 {
     size_t n = 0;
     uint32_t tail = rx_tail;
     const uint32_t head = rx_write_position();
+    if (tail == head) {
+        return 0; /* the idle loop's case: nothing came */
+    }
     while (n < max && tail != head) {
         buf[n++] = rx_ring[tail];
         tail = (tail + 1u) & (LP_STM32_RX_RING - 1u);
@@ -109,18 +119,36 @@ size_t lp_port_link_read(uint8_t *buf, size_t max)
     return n;
 }
 
-#if LP_PORT_LINK_BREAKS
-/* USART1 cannot tell where bytes were lost (an overrun is counted, and the decoder's CRC finds the
- * damage); firmware.mk builds the port with LP_PORT_LINK_BREAKS=0, so this is for other builds. */
-bool lp_port_link_take_break(void) { return false; }
-#endif
+size_t lp_stm32_usart_read(uint8_t *buf, size_t max) { return ring_read(buf, max); }
+
+/* ---- the port's link (lp_port.h): USART1, or the application's links while it has set them */
+
+const lp_stm32_link_ops *lp_stm32_link_other;
+
+size_t lp_port_link_read(uint8_t *buf, size_t max)
+{
+    const lp_stm32_link_ops *other = lp_stm32_link_other;
+    return other != NULL ? other->read(buf, max) : ring_read(buf, max);
+}
+
+bool lp_port_link_take_break(void)
+{
+    const lp_stm32_link_ops *other = lp_stm32_link_other;
+    return other != NULL && other->take_break(); /* USART1 never knows where bytes were lost */
+}
+
+size_t lp_port_link_write(const uint8_t *buf, size_t len)
+{
+    const lp_stm32_link_ops *other = lp_stm32_link_other;
+    return other != NULL ? other->write(buf, len) : lp_stm32_usart_write(buf, len);
+}
 
 bool lp_stm32_link_rx_pending(void)
 {
     return rx_write_position() != rx_tail;
 }
 
-size_t lp_port_link_write(const uint8_t *buf, size_t len)
+size_t lp_stm32_usart_write(const uint8_t *buf, size_t len)
 {
     /* Polled: TXE comes within one byte time (5 us at 2 Mbaud); QEMU keeps TXE set. Reception
      * goes on meanwhile in the interrupt. A TXE that never comes costs 2 ms, once per call. */

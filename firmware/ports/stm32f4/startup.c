@@ -4,6 +4,7 @@
 
 #include "stm32f4_port.h"
 #include "stm32f4_regs.h"
+#include "usb_otg_fs_regs.h"
 
 typedef void (*vector)(void);
 
@@ -38,5 +39,7 @@ __attribute__((used, section(".isr_vector"))) const vector lp_vectors[VECTORS] =
     [IRQ(IRQ_TIM3)] = lp_stm32_tim3_irq,
     [IRQ(IRQ_TIM3) + 1 ... IRQ(IRQ_USART1) - 1] = lp_stm32_default_handler,
     [IRQ(IRQ_USART1)] = lp_stm32_usart1_irq,
-    [IRQ(IRQ_USART1) + 1 ... VECTORS - 1] = lp_stm32_default_handler,
+    [IRQ(IRQ_USART1) + 1 ... IRQ(IRQ_OTG_FS) - 1] = lp_stm32_default_handler,
+    [IRQ(IRQ_OTG_FS)] = lp_stm32_otg_fs_irq, /* wakes the main loop (usb_otg_fs.c) */
+    [IRQ(IRQ_OTG_FS) + 1 ... VECTORS - 1] = lp_stm32_default_handler,
 };

@@ -7,6 +7,7 @@
 #define STM32F4_PORT_H
 
 #include <stdbool.h>
+#include <stddef.h>
 #include <stdint.h>
 
 /* ---- clock.c ---- */
@@ -39,7 +40,18 @@ void lp_stm32_micros_init(void);
 
 /* ---- link.c: USART1 (after the clock and the timebase) ---- */
 void lp_stm32_link_init(void);
-/* Received bytes wait in the ring (main.c sleeps only when none do). */
+/* USART1's byte stream: the received bytes from the ring (lp_port_link_read's contract), the
+ * polled transmit (lp_port_link_write's). lp_port_link_* (link.c) are these, unless the
+ * application's links (links.c) are set in lp_stm32_link_other: then they go there. */
+size_t lp_stm32_usart_read(uint8_t *buf, size_t max);
+size_t lp_stm32_usart_write(const uint8_t *buf, size_t len);
+typedef struct {
+    size_t (*read)(uint8_t *buf, size_t max);
+    size_t (*write)(const uint8_t *buf, size_t len);
+    bool (*take_break)(void);
+} lp_stm32_link_ops;
+extern const lp_stm32_link_ops *lp_stm32_link_other; /* NULL: USART1 alone (the bootloader's always) */
+/* Received bytes wait in the ring. */
 bool lp_stm32_link_rx_pending(void);
 /* Waits (bounded) until the last queued byte has left the wire, before a reset cuts it off. */
 void lp_stm32_link_drain(void);
@@ -53,6 +65,33 @@ typedef struct {
     uint32_t tx_timeouts;  /* writes abandoned because TXE never came */
 } lp_stm32_link_counters;
 extern volatile lp_stm32_link_counters lp_stm32_link;
+
+/* ---- usb_otg_fs.c (application only): the OTG_FS device driver under the USB core ---- */
+/* After the clock and the timebase: the core (lp_usb_init) and OTG_FS brought up and connected,
+ * when the PLL runs from the crystal (else USB stays off; see usb_otg_fs.c). */
+void lp_stm32_usb_init(void);
+/* The main loop's, when lp_stm32_usb_attention: the controller's events delivered to the USB core
+ * (lp_usb_dcd.h's one context). */
+void lp_stm32_usb_poll(void);
+/* Work waits on USB: set by the controller's interrupt (whose line stays masked until the poll)
+ * and by links.c when a USB read gave bytes (more may wait in the core's slots); cleared by the
+ * poll. One byte, because the idle main loop reads it at every scan slot (main.c). */
+extern volatile bool lp_stm32_usb_attention;
+/* The USB core is configured (a host may send): kept by the poll, read by links.c. */
+extern bool lp_stm32_usb_configured;
+typedef struct {
+    uint32_t resets;   /* USB resets (GINTSTS.USBRST) */
+    uint32_t setups;   /* SETUPs handed to the core */
+    uint32_t dropped;  /* packets or completions nobody had armed for (a host off the protocol) */
+    uint32_t refused;  /* lp_dcd_* calls for endpoints the controller does not have (a bug) */
+    uint32_t timeouts; /* waits on the core that ran out (a NAK, disable or flush not taking effect) */
+} lp_stm32_usb_counters;
+extern volatile lp_stm32_usb_counters lp_stm32_usb;
+
+/* ---- links.c (application only): lp_port_link_* over USART1 and USB ---- */
+/* Puts the two links in lp_stm32_link_other while USB is in use (configured, or the link replies
+ * go to), takes them out when it is not: usb_otg_fs.c calls it after each poll. */
+void lp_stm32_links_update(void);
 
 /* ---- drive.c (application only): panel pins, SPI1 fed by DMA2, the TIM3/SysTick scan slots ---- */
 void lp_stm32_drive_init(void);
@@ -97,6 +136,7 @@ extern const uint32_t lp_stm32_app_vectors[];
 /* interrupt handlers (the vector tables in startup.c and boot_main.c) */
 void lp_stm32_tim3_irq(void);
 void lp_stm32_usart1_irq(void);
+void lp_stm32_otg_fs_irq(void);
 void lp_stm32_systick_irq(void);
 
 #endif /* STM32F4_PORT_H */

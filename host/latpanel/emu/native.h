@@ -1,5 +1,5 @@
-/* The peripheral models written in C: GPIO A-C, TIM2/TIM3, SPI1, DMA2, IWDG, USART1 and the System
- * Control Space (NVIC, SysTick, SCB), with exception entry and return (native_cpu.c) and the pin
+/* The peripheral models written in C: GPIO A-C, TIM2/TIM3, SPI1, DMA2, IWDG, USART1, OTG_FS and the
+ * System Control Space (NVIC, SysTick, SCB), with exception entry and return (native_cpu.c) and the pin
  * board (native_board.c): everything the firmware touches every few microseconds of emulated time.
  * A Python call per register access, exception or pin change (10-20 us of the host's time each)
  * made the emulator a hundred times slower than the chip. The RCC, PWR and FLASH interface stay
@@ -25,7 +25,7 @@
  *
  * Each model's semantics are documented in its own file and cite RM0090 as the Python models did
  * (native_gpio.c, native_tim.c, native_spi.c, native_dma.c, native_iwdg.c, native_usart.c,
- * native_scs.c). The Unicorn MMIO callbacks and the delivery are in native_bus.c. No allocation:
+ * native_scs.c, native_otg_fs.c). The Unicorn MMIO callbacks and the delivery are in native_bus.c. No allocation:
  * everything is in the lp_native the machine owns. */
 #ifndef LP_NATIVE_H
 #define LP_NATIVE_H
@@ -35,7 +35,8 @@
 #define LP_NEVER UINT64_MAX
 #define PS_PER_S 1000000000000ull
 
-enum { LP_GPIOA, LP_GPIOB, LP_GPIOC, LP_TIM2, LP_TIM3, LP_SPI1, LP_DMA2, LP_IWDG, LP_USART1, LP_SCS, LP_MODELS };
+enum { LP_GPIOA, LP_GPIOB, LP_GPIOC, LP_TIM2, LP_TIM3, LP_SPI1, LP_DMA2, LP_IWDG, LP_USART1, LP_SCS, LP_OTG_FS,
+       LP_MODELS };
 
 #define LP_TRACE_ENTRIES 4096u
 #define LP_TRACE_BITS (1u << 20) /* bits of SPI transfers, one byte each (0/1): the longest burst (65535 bytes) fits */
@@ -91,6 +92,7 @@ typedef struct {
 #include "native_iwdg.h"
 #include "native_usart.h"
 #include "native_scs.h"
+#include "native_otg_fs.h"
 #include "native_cpu.h"
 
 typedef struct {
@@ -108,6 +110,7 @@ struct lp_native {
     lp_iwdg iwdg;
     lp_usart usart1;
     lp_scs scs;
+    lp_otg_fs otg_fs;
     lp_cpu cpu;
     int irq_level[128]; /* the last level each line was given */
 };
@@ -170,6 +173,11 @@ void lp_usart_write(lp_native *n, uint32_t offset, uint32_t size, uint32_t value
 void lp_usart_advance(lp_native *n, uint64_t t_ps);
 uint64_t lp_usart_next_event(lp_native *n);
 uint64_t lp_usart_next_change(lp_native *n);
+
+void lp_otg_reset(lp_native *n);
+uint32_t lp_otg_read(lp_native *n, uint32_t offset, uint32_t size);
+void lp_otg_write(lp_native *n, uint32_t offset, uint32_t size, uint32_t value);
+void lp_otg_advance(lp_native *n, uint64_t t_ps);
 
 void lp_scs_reset(lp_native *n);
 uint32_t lp_scs_read(lp_native *n, uint32_t offset, uint32_t size); /* offset from 0xE000E000 */

@@ -1,7 +1,7 @@
 """The peripheral models written in C (native.h says which and why), as the machine and the tests
 see them: `NativeModels`, the one lp_native of a machine (its shared fields in ctypes, the
 callbacks into Python, the pin trace drained into machine.trace), and `NativePeripheral`, the base
-of the register-level facades (stm32f4.Gpio, Tim2, Tim3, Spi1, Dma2) with the bus.Peripheral
+of the register-level facades (stm32f4.Gpio, Tim2, Tim3, Spi1, Dma2, Usart1, OtgFs) with the bus.Peripheral
 interface.
 
 In the machine (latpanel.emu.machine) the CPU's accesses to these models go from Unicorn straight
@@ -17,14 +17,14 @@ from pathlib import Path
 from .bus import Peripheral
 
 NEVER = 2 ** 64 - 1
-GPIOA, GPIOB, GPIOC, TIM2, TIM3, SPI1, DMA2, IWDG, USART1, SCS, MODELS = range(11)
+GPIOA, GPIOB, GPIOC, TIM2, TIM3, SPI1, DMA2, IWDG, USART1, SCS, OTG_FS, MODELS = range(12)
 TRACE_ENTRIES, TRACE_BITS, FAULT_BYTES = 4096, 1 << 20, 240
 PIN, SHIFT = 0, 1
 U64, U32 = ctypes.c_uint64, ctypes.c_uint32
 IRQ_FN = ctypes.CFUNCTYPE(None, ctypes.c_int, ctypes.c_int)
 VOID_FN = ctypes.CFUNCTYPE(None)
 SOURCES = ("native_bus.c", "native_gpio.c", "native_tim.c", "native_spi.c", "native_dma.c", "native_scs.c",
-           "native_cpu.c", "native_iwdg.c", "native_board.c", "native_usart.c")
+           "native_cpu.c", "native_iwdg.c", "native_board.c", "native_usart.c", "native_otg_fs.c")
 
 
 class TraceEntry(ctypes.Structure):

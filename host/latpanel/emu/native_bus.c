@@ -137,6 +137,7 @@ void lp_model_reset(lp_native *n, int model)
     case LP_IWDG: lp_iwdg_reset(n); break;
     case LP_USART1: lp_usart_reset(n); break;
     case LP_SCS: lp_scs_reset(n); break;
+    case LP_OTG_FS: lp_otg_reset(n); break;
     default: break;
     }
 }
@@ -150,6 +151,7 @@ static void advance(lp_native *n, int model, uint64_t t)
     case LP_IWDG: lp_iwdg_advance(n, t); break;
     case LP_USART1: lp_usart_advance(n, t); break;
     case LP_SCS: lp_scs_advance(n, t); break;
+    case LP_OTG_FS: lp_otg_advance(n, t); break;
     default: break;
     }
 }
@@ -190,6 +192,7 @@ static uint32_t model_read(lp_native *n, int model, uint32_t offset, uint32_t si
     case LP_IWDG: return lp_iwdg_read(n, offset, size);
     case LP_USART1: return lp_usart_read(n, offset, size);
     case LP_SCS: return lp_scs_read(n, offset, size);
+    case LP_OTG_FS: return lp_otg_read(n, offset, size);
     default: return 0;
     }
 }
@@ -204,6 +207,7 @@ static void model_write(lp_native *n, int model, uint32_t offset, uint32_t size,
     case LP_IWDG: lp_iwdg_write(n, offset, size, value); break;
     case LP_USART1: lp_usart_write(n, offset, size, value); break;
     case LP_SCS: lp_scs_write(n, offset, size, value); break;
+    case LP_OTG_FS: lp_otg_write(n, offset, size, value); break;
     default: break;
     }
 }

@@ -9,7 +9,8 @@ The chip's flash holds `image` written at 0x08000000 over an erased chip (what `
 latpanel-full.bin 0x08000000` does), or, with `flash_file`, the file's 1 MB (created from the
 image when missing; every erase and every programmed byte is written through to it at once, so a
 killed process leaves the file as a power cut leaves a chip). USART1 is the link: host bytes go into
-its receiver at the baud rate the firmware programmed, its transmitter's bytes come back. The
+its receiver at the baud rate the firmware programmed, its transmitter's bytes come back; the
+board's USB device is `usb_device()` (latpanel.emu.usb), the other link the firmware serves. The
 light is the pin board's (latpanel.emu.board.PinBoard): decoded from the drive pins the models
 trace, integrated over emulated time.
 """
@@ -165,6 +166,17 @@ class EmulatedPanel:
             "instructions": m.instructions, "exceptions": m.exceptions_taken,
             "usart_rx_lost": self.chip.usart_rx_lost(), "link_unread": self.chip.link_backlog(),
         }
+
+    # --- USB
+    def usb_device(self):
+        """The board's USB device (OTG_FS on PA11/PA12) as a host controller sees it, for the USB/IP
+        server: latpanel.emu.usb.EmulatedUsbDevice, a latpanel.usbip.backend.UsbDeviceBackend. Each
+        call is a fresh attachment (the host resets and enumerates it); its calls run the firmware
+        in emulated time, and are made with the caller's lock held, like advance()."""
+        self._check()
+        from .usb import EmulatedUsbDevice
+
+        return EmulatedUsbDevice(self)
 
     def reset(self) -> None:
         """Power cycle: every model and the CPU from reset; flash kept, RAM kept (a reset pin)."""

@@ -50,15 +50,17 @@ FRAME_BUF_TAIL_B = 12       # lp_frame_buf's fields after rgb[] (2 x u8 + u16 + 
 
 # Measured with arm-none-eabi-size -A (firmware 0.1.0, gcc-arm-none-eabi 12.2): the application's
 # size minus the layout's part computed below, for hex256, quad1024, rect512 and generated 2048-cell
-# chain and select layouts, linked in firmware/components.json's order. RAM: .data + .bss, 9380 ...
-# 9388 B (the scan interrupt's code runs from SRAM, LP_PORT_SCAN_CODE, and varies by a few bytes with
-# the layout; alignment padding between objects depends on the link order), taken as 9388 B, plus the
-# 4 B gap before .bss (8-byte aligned): the RAM figure is an upper bound within 16 B; the stack and
-# the NOINIT region come from the linker script. Flash: .text + .ARM.exidx + .data, about 17125 ...
-# 17317 B with protocol 1.1 (the code changes a little with the layout: module loops, select
-# addressing, 16-bit tables), taken as 17320 B: the flash figure is an upper bound.
-FIXED_FLASH_B = 17320
-FIXED_RAM_B = 9388 + 4
+# chain and select layouts, linked in firmware/components.json's order. RAM: .data + .bss, 13732 ...
+# 13740 B (the scan interrupt's code runs from SRAM, LP_PORT_SCAN_CODE, and varies by a few bytes with
+# the layout; alignment padding between objects depends on the link order), taken as 13740 B, plus
+# the 4 B gap before .bss (8-byte aligned): the RAM figure is an upper bound within 16 B; the stack
+# and the NOINIT region come from the linker script. Flash: .text + .ARM.exidx + .data, about
+# 27929 ... 28133 B with protocol 1.1 (the code changes a little with the layout: module loops,
+# select addressing, 16-bit tables), taken as 28136 B: the flash figure is an upper bound. Of these,
+# the USB device (firmware/src/usb with CDC and HID, ports/stm32f4/usb_otg_fs.c and links.c) takes
+# about 10.8 KB of flash and 4.35 KB of RAM (its transmit ring alone 2 KB, its receive slots 1.1 KB).
+FIXED_FLASH_B = 28136
+FIXED_RAM_B = 13740 + 4
 
 @dataclass(frozen=True)
 class Budget:

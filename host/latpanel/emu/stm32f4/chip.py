@@ -1,7 +1,7 @@
 """The STM32F405 on the panel board: the machine with the core peripherals and the models the port
 touches, wired as the board is (USART1 = the link, TIM3_CH3 on PB0 = OE, SPI1 on PA5/PA7 = the
-chain, fed by DMA2 stream 3, USART1's receiver emptied by DMA2 stream 2, GPIOB/GPIOC = latch and address), and the pin board that turns the
-drive pins into light.
+chain, fed by DMA2 stream 3, USART1's receiver emptied by DMA2 stream 2, GPIOB/GPIOC = latch and address, OTG_FS = the
+USB device on PA11/PA12, whose host side is latpanel.emu.usb), and the pin board that turns the drive pins into light.
 
 RCC's reset flags: a power-on reset sets PORRSTF/PINRSTF/BORRSTF, SYSRESETREQ SFTRSTF, the IWDG
 IWDGRSTF (RM0090 7.3.21); the machine calls back into here for the kind of reset it does.
@@ -11,7 +11,7 @@ from __future__ import annotations
 from ..board import PinBoard
 from ..core_peripherals import CorePeripherals
 from ..machine import Machine
-from . import Dma2, FlashInterface, Gpio, Iwdg, Pwr, Rcc, Spi1, Tim2, Tim3, Usart1
+from . import Dma2, FlashInterface, Gpio, Iwdg, OtgFs, Pwr, Rcc, Spi1, Tim2, Tim3, Usart1
 from .sysmem import DEVICE_SIGNATURE_ADDRESS, device_signature
 
 HSE_HZ = 8_000_000  # the board's crystal (clock.c: M = 8 from an 8 MHz HSE)
@@ -34,6 +34,7 @@ class Chip:
         # stream 3 channel 3 feeds SPI1 (drive.c), stream 2 channel 4 empties USART1 (link.c)
         self.dma2 = m.add(Dma2(m, self.spi1, self.usart1))
         self.iwdg = m.add(Iwdg(m, self.rcc))
+        self.otg_fs = m.add(OtgFs(m, gpio_a=self.gpio["A"]))  # USB on PA11/PA12 (usb_otg_fs.c)
         m.map_sysmem(DEVICE_SIGNATURE_ADDRESS, device_signature())
         self.pins = PinBoard(layout_path, m.trace, native=m.native)
         m.on_reset = self.rcc.note_reset  # SYSRESETREQ: SFTRSTF (the IWDG notes its own)
