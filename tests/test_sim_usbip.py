@@ -239,3 +239,24 @@ def test_port_auto_finds_simulated_usb_boards_by_layout_id_and_refuses_two(monke
     finally:
         for p in procs:
             stop(p)
+
+
+def test_the_emulated_stm32f4_serves_its_firmwares_usb_device():
+    """`latpanel sim --board stm32f4 --usbip`: the STM32F4 binary's own OTG_FS driver on the
+    emulator's OTG_FS model is the device; CDC + HID (OTG_FS has no endpoint for the vendor
+    interface), the board id the chip's, the layout id the layout file's."""
+    from firmware_build import make_firmware
+
+    folder, _ = make_firmware("stm32f4", HEX256.relative_to(ROOT))
+    proc, url = start_sim(HEX256, "--board", "stm32f4", "--image", folder / "latpanel-full.bin", "--usbip",
+                          "127.0.0.1:0")
+    try:
+        for interface in ("cdc", "hid"):
+            shown = cli("info", "--port", f"{url}?interface={interface}", "--json")
+            assert shown.returncode == 0, shown.stderr
+            got = json.loads(shown.stdout)["info"]
+            assert got["board_id"] == 2 and got["layout_id"] == load_layout(str(HEX256)).layout_id
+        bulk = cli("info", "--port", f"{url}?interface=bulk")
+        assert bulk.returncode == 1 and "no vendor interface" in bulk.stderr
+    finally:
+        stop(proc)

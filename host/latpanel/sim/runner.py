@@ -98,6 +98,10 @@ class SimRunner:
         self._thread: threading.Thread | None = None
         self.error: BaseException | None = None  # what ended the worker, if it failed
         self.lag_events = 0
+        # virtual time one worker step does at most while catching up; panel_lock is held for a
+        # whole step, so a caller that needs the panel often (a USB host: every transaction) wants
+        # it short
+        self.max_step_ns = MAX_CATCH_UP_NS
         self.observers: list = []
         self.on_output = None  # called (from the worker) when panel bytes have arrived at the host
         self._reader_waiting = threading.Event()  # another thread waits for panel_lock (reading())
@@ -235,7 +239,7 @@ class SimRunner:
                     self._wake.wait(min(0.002, (self.slice_ns - lag) / self.speed / 1e9 + 1e-4))
                     self._wake.clear()
                     continue
-                self.step(min(lag, MAX_CATCH_UP_NS))
+                self.step(min(lag, self.max_step_ns))
         except BaseException as exc:  # reported by stop(); the host side sees a closed link
             self.error = exc
         finally:

@@ -14,6 +14,10 @@ from ..errors import RuntimeFailure, UserError
 
 DEFAULT_ADDRESS = "127.0.0.1:3240"  # usbipd's port (usbip_protocol.rst)
 BUSID = "1-1"
+# The runner's worker holds the panel for at most this much virtual time per step, so that each
+# USB transaction gets the panel within about a bus frame even when the board runs slower than
+# real time (the emulated STM32F4) and the worker would otherwise catch up in 50 ms steps.
+USB_STEP_NS = 1_000_000
 
 
 def parse_address(address: str) -> tuple[str, int]:
@@ -71,6 +75,7 @@ def start(runner, address: str, report: bool = False):
     from ..usbip.server import UsbipServer
 
     host, port = parse_address(address)
+    runner.max_step_ns = min(runner.max_step_ns, USB_STEP_NS)
     try:
         device = device_for(runner)
     except Exception as exc:  # the firmware's USB core did not enumerate: a broken build
