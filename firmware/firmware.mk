@@ -3,14 +3,16 @@
 # --format c`), then the protocol codec, the portable core, the boot core (firmware/src/boot) and
 # the board's port.
 #   BOARD=stm32f4 (default): two programs (firmware/ports/stm32f4/README.md).
-#     bootloader.elf / .bin / .map: sector 0 at 0x08000000 (the link fails over 16 KB);
-#     latpanel.elf / .bin / .map: the application at 0x08008000 (the link fails over 48 KB);
+#     The memory map is firmware/ports/stm32f4/stm32f4_memory.ld's (the addresses and sizes below
+#     are read from it: FW_MAP):
+#     bootloader.elf / .bin / .map: sectors 0-1 at 0x08000000 (the link fails over 32 KB);
+#     latpanel.elf / .bin / .map: the application at 0x0800C000 (the link fails over 48 KB);
 #     latpanel-full.bin: what a blank chip gets at 0x08000000 (st-flash, openocd, QEMU's -kernel):
-#     bootloader.bin padded with 0xFF to 16 KB, the record sector (the 36-byte header of
-#     latpanel.lpfw, 0xFF to 16 KB), then latpanel.bin. Prints flash and RAM use of both.
+#     bootloader.bin padded with 0xFF to BOOT's 32 KB, the record sector (the 36-byte header of
+#     latpanel.lpfw, 0xFF to RECORD's 16 KB), then latpanel.bin. Prints flash and RAM use of both.
 #   BOARD=host: the executable latpanel (the simulator's device; its boot ROM runs firmware/src/boot).
 #   Every board: latpanel.lpfw, the update image (protocol/FIRMWARE_IMAGE.md) of latpanel.bin
-#     (stm32f4, load address 0x08008000) or of the host executable (load address 0), packed by
+#     (stm32f4, load address ORIGIN(APP), 0x0800C000) or of the host executable (load address 0), packed by
 #     `python -m latpanel.flash.pack` with the layout id from `latpanel layout check --json` and the
 #     version from LP_FIRMWARE_VERSION in firmware/src/lp_core.h; prints its size and CRC.
 # Included by the top-level Makefile, which defines PY, LATPANEL, BUILD and setup.
@@ -28,7 +30,8 @@ FW_SRC := $(call fw_components,$(BOARD),sources)
 FW_BOOT_SRC := $(if $(filter stm32f4,$(BOARD)),$(call fw_components,stm32f4_bootloader,sources))
 FW_PORT_SRC := $(filter firmware/ports/$(BOARD)/%,$(FW_SRC))
 FW_OBJ := $(patsubst %.c,$(FW_OUT)/obj/%.o,$(FW_SRC))
-FW_BOOT_OBJ := $(patsubst %.c,$(FW_OUT)/obj/%.o,$(FW_BOOT_SRC))
+# The bootloader's objects are its own (boot-obj/): built with FW_BOOT_CFLAGS, its USB core CDC only.
+FW_BOOT_OBJ := $(patsubst %.c,$(FW_OUT)/boot-obj/%.o,$(FW_BOOT_SRC))
 FW_INC := -I$(FW_OUT) $(addprefix -I,$(call fw_components,$(BOARD),include) \
           $(if $(filter stm32f4,$(BOARD)),$(call fw_components,stm32f4_bootloader,include)))
 FW_WARN := -std=c11 -Wall -Wextra -Werror
@@ -49,6 +52,11 @@ FW_CC := arm-none-eabi-gcc
 FW_CFLAGS := -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -Os -ffunction-sections \
              -fdata-sections $(FW_WARN) -DLP_BOOT_WRITE_WINDOW=1u -DLP_USB_WITH_VENDOR=0 \
              -D'LP_PORT_SCAN_CODE=__attribute__((section(".ramfunc")))' $(STM32_CFLAGS)
+# The bootloader's USB device is CDC-ACM alone (LP_USB_WITH_HID=0, LP_USB_WITH_VENDOR=0): the
+# smallest USB core, for the bootloader's flash budget (stm32f4_memory.ld); the tools that update a
+# board use CDC (a tty). LP_STM32_BOOTLOADER: the shared files' bootloader variant (usb_otg_fs.c's
+# identity, "latpanel bootloader").
+FW_BOOT_CFLAGS := $(FW_CFLAGS) -DLP_USB_WITH_HID=0 -DLP_STM32_BOOTLOADER=1
 FW_LDSCRIPT := firmware/ports/stm32f4/stm32f4.ld
 FW_BOOT_LDSCRIPT := firmware/ports/stm32f4/boot.ld
 FW_LDSCRIPTS := $(FW_LDSCRIPT) $(FW_BOOT_LDSCRIPT) firmware/ports/stm32f4/stm32f4_memory.ld
@@ -59,7 +67,15 @@ FW_IMAGE := $(FW_OUT)/latpanel.elf
 FW_PAYLOAD := $(FW_OUT)/latpanel.bin
 FW_BOOT_IMAGE := $(FW_OUT)/bootloader.elf
 FW_FULL := $(FW_OUT)/latpanel-full.bin
-FW_LOAD_ADDRESS := 0x08008000
+# ORIGIN and LENGTH (in bytes) of a region of the memory map: $(call FW_MAP,APP,ORIGIN).
+FW_MEMORY_LD := firmware/ports/stm32f4/stm32f4_memory.ld
+FW_MAP = $(shell sed -n 's/^ *$(1) *([a-z]*) *: *ORIGIN = \(0x[0-9A-Fa-f]*\), LENGTH = \([0-9]*\)K *$$/\1 \2/p' $(FW_MEMORY_LD) \
+           | awk '{ print "$(2)" == "ORIGIN" ? $$1 : $$2 * 1024 }')
+FW_LOAD_ADDRESS := $(call FW_MAP,APP,ORIGIN)
+FW_BOOT_ADDRESS := $(call FW_MAP,BOOT,ORIGIN)
+FW_BOOT_BYTES := $(call FW_MAP,BOOT,LENGTH)
+FW_RECORD_BYTES := $(call FW_MAP,RECORD,LENGTH)
+FW_APP_KB := $(shell echo $$(( $(call FW_MAP,APP,LENGTH) / 1024 )))
 else
 FW_CC := cc
 FW_CFLAGS := -O2 -g $(FW_WARN)
@@ -109,6 +125,11 @@ $(FW_OUT)/obj/%.o: %.c $(FW_HEADER) firmware/firmware.mk
 	@echo "  CC   $<"
 	@$(FW_CC) $(FW_CFLAGS) $(FW_INC) -MMD -MP -c $< -o $@
 
+$(FW_OUT)/boot-obj/%.o: %.c $(FW_HEADER) firmware/firmware.mk
+	@mkdir -p $(@D)
+	@echo "  CC   $< (bootloader)"
+	@$(FW_CC) $(FW_BOOT_CFLAGS) $(FW_INC) -MMD -MP -c $< -o $@
+
 -include $(sort $(FW_OBJ:.o=.d) $(FW_BOOT_OBJ:.o=.d))
 
 .PHONY: fw-image fw-lpfw
@@ -136,13 +157,17 @@ FW_SIZES = arm-none-eabi-size -A $(1) | awk -v what='$(2)' ' \
 # after the bootloader itself wrote them.
 fw-image: $(FW_IMAGE) $(FW_BOOT_IMAGE) fw-lpfw
 	@arm-none-eabi-size $(FW_BOOT_IMAGE) $(FW_IMAGE)
-	@$(call FW_SIZES,$(FW_IMAGE),application: flash %d B of its 48 KB at 0x08008000)
-	@$(call FW_SIZES,$(FW_BOOT_IMAGE),bootloader: flash %d B of its 16 KB at 0x08000000)
-	@pad() { head -c "$$1" /dev/zero | tr '\000' '\377'; }; \
+	@$(call FW_SIZES,$(FW_IMAGE),application: flash %d B of its $(FW_APP_KB) KB at $(FW_LOAD_ADDRESS))
+	@$(call FW_SIZES,$(FW_BOOT_IMAGE),bootloader: flash %d B of its $(shell echo $$(($(FW_BOOT_BYTES) / 1024))) KB at $(FW_BOOT_ADDRESS))
+	@test -n "$(FW_BOOT_BYTES)" -a -n "$(FW_RECORD_BYTES)" || { echo "make firmware: no BOOT or RECORD region in $(FW_MEMORY_LD)" >&2; exit 1; }
+	@# a negative count would make head copy /dev/zero without end: checked first
+	@pad() { test "$$1" -ge 0 || { echo "make firmware: $$2 larger than its region" >&2; return 1; }; \
+	         head -c "$$1" /dev/zero | tr '\000' '\377'; }; \
 	  boot=$$(stat -c %s $(FW_OUT)/bootloader.bin); \
-	  { cat $(FW_OUT)/bootloader.bin; pad $$((16384 - boot)); head -c 36 $(FW_LPFW); pad $$((16384 - 36)); \
-	    cat $(FW_PAYLOAD); } > $(FW_FULL).tmp && mv $(FW_FULL).tmp $(FW_FULL)
-	@echo "firmware: $(FW_OUT)/latpanel.elf, latpanel.bin (at 0x08008000), latpanel.lpfw, bootloader.elf, bootloader.bin (at 0x08000000), latpanel-full.bin (at 0x08000000, $$(stat -c %s $(FW_FULL)) B)"
+	  { cat $(FW_OUT)/bootloader.bin && pad $$(($(FW_BOOT_BYTES) - boot)) bootloader.bin && head -c 36 $(FW_LPFW) && \
+	    pad $$(($(FW_RECORD_BYTES) - 36)) "the record" && cat $(FW_PAYLOAD); } > $(FW_FULL).tmp \
+	  && mv $(FW_FULL).tmp $(FW_FULL) || { rm -f $(FW_FULL).tmp; exit 1; }
+	@echo "firmware: $(FW_OUT)/latpanel.elf, latpanel.bin (at $(FW_LOAD_ADDRESS)), latpanel.lpfw, bootloader.elf, bootloader.bin (at $(FW_BOOT_ADDRESS)), latpanel-full.bin (at $(FW_BOOT_ADDRESS), $$(stat -c %s $(FW_FULL)) B)"
 
 $(FW_IMAGE): $(FW_OBJ) $(FW_LDSCRIPTS)
 	@echo "  LD   $@"

@@ -32,7 +32,7 @@ ROOT = Path(__file__).resolve().parents[1]
 RAM_GOAL = 64 * 1024  # README's size goals
 FLASH_SLACK = 256
 RAM_SLACK = 16  # the scan code that runs from SRAM varies a little with the layout, as the flash does
-APP_SIZES = re.compile(r"application: flash (\d+) B of its 48 KB at 0x08008000, RAM (\d+) B of 128 KB")
+APP_SIZES = re.compile(r"application: flash (\d+) B of its 48 KB at 0x0800C000, RAM (\d+) B of 128 KB")
 GENERATED = {  # name: `latpanel layout new` options
     "gen2048": ["--cells", "512", "--modules", "2x2", "--module-size", "160x160"],
     "sel2048": ["--cells", "256", "--modules", "4x2", "--module-size", "80x80", "--addressing", "select"],

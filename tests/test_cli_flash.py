@@ -265,7 +265,7 @@ def installed(tmp_path, capsys, built):
 def test_refusals_exit_2_with_one_line_and_the_device_keeps_its_firmware(tmp_path, capsys, built, installed, case):
     before = installed.read_bytes()
     if case == "board":
-        path = variant(tmp_path, built, "b2.lpfw", board=2, load=0x08008000, version=0x000102)
+        path = variant(tmp_path, built, "b2.lpfw", board=2, load=0x0800C000, version=0x000102)
         words = "board STM32F405/407 (2)"
     elif case == "layout":
         path = variant(tmp_path, built, "other.lpfw", layout=0x0BADCAFE, version=0x000102)
@@ -336,7 +336,7 @@ def test_the_bootloader_itself_refuses_an_update_for_another_board(tmp_path, bui
         client = Client(Link(port, "sim"))
         boot = client.hello(lambda i: True, 3.0)
         assert boot.flags & 2  # a blank board comes up in its bootloader
-        other = read_image(write_image(built.payload, 2, built.layout_id, 0x000200, 0x08008000))
+        other = read_image(write_image(built.payload, 2, built.layout_id, 0x000200, 0x0800C000))
         with pytest.raises(Refused) as exc:
             client.request(UpdateBegin(other.header), "UPDATE_BEGIN", 1.0, 2)
         assert exc.value.code == ErrorCode.WRONG_BOARD
@@ -373,7 +373,7 @@ def test_end_to_end_in_subprocesses_against_latpanel_sim(tmp_path, built):
         assert ok.returncode == 0, ok.stderr
         assert ok.stdout.startswith(f"flashed {BUILT}: firmware none -> 0.1.0") and ok.stdout.count("\n") == 1
         before = f.read_bytes()
-        bad = variant(tmp_path, built, "b2.lpfw", board=2, load=0x08008000)
+        bad = variant(tmp_path, built, "b2.lpfw", board=2, load=0x0800C000)
         no = subprocess.run([*cli, str(bad), "--port", pty], capture_output=True, text=True, timeout=60, cwd=ROOT)
         assert no.returncode == 2 and no.stdout == ""
         assert no.stderr.count("\n") == 1 and "board STM32F405/407 (2)" in no.stderr

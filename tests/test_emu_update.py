@@ -35,7 +35,7 @@ from latpanel.protocol.constants import InfoFlag  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 LAYOUT = ROOT / "hw_layouts" / "hex256.json"
 CUTS = int(os.environ.get("LATPANEL_EMU_POWER_CUTS", "20"))  # bench/emu_power_cuts.py: 100
-SLOT_OFFSET = 0x8000  # the application slot at 0x08008000 (protocol/SPEC.md section 8)
+SLOT_OFFSET = 0xC000  # the application slot at 0x0800C000 (protocol/SPEC.md section 8)
 
 
 @pytest.fixture(scope="module")

@@ -1,13 +1,13 @@
 """The STM32F4 firmware, built by `make firmware`, in QEMU's netduinoplus2 (STM32F405).
 
-QEMU boots latpanel-full.bin (bootloader in sector 0, the record, the application at 0x08008000)
+QEMU boots latpanel-full.bin (bootloader in sectors 0-1, the record, the application at 0x0800C000)
 with `-kernel`, which loads a raw binary at address 0, the flash alias the chip boots from. The
 bootloader checks the record and the image's CRC and starts the application, which answers
 `latpanel info` over its USART1 (a pty) and accepts a frame; a flipped payload byte, an erased
 slot or an ENTER_BOOTLOADER request keep the bootloader in charge instead. QEMU 7.2 has no flash
 interface, so erase and program must come back as NAK FLASH_ERROR (not hang, not crash).
 
-Also checks the size goals (application flash <= 48 KB, RAM <= 64 KB, bootloader <= 16 KB) for
+Also checks the size goals (application flash <= 48 KB, RAM <= 64 KB, bootloader <= 32 KB) for
 hex256 and quad1024 and the layout of latpanel-full.bin. Every wait is bounded; QEMU is killed at
 the end. The QEMU tests are skipped only when qemu-system-arm is not installed."""
 import json
@@ -35,10 +35,12 @@ from latpanel.protocol.messages import Ack, Info, Nak
 
 ROOT = Path(__file__).resolve().parents[1]
 QEMU = shutil.which("qemu-system-arm")
-APP_SIZES = re.compile(r"application: flash (\d+) B of its 48 KB at 0x08008000, RAM (\d+) B of 128 KB")
-BOOT_SIZES = re.compile(r"bootloader: flash (\d+) B of its 16 KB at 0x08000000, RAM (\d+) B of 128 KB")
-FLASH_GOAL, RAM_GOAL, BOOT_GOAL = 48 * 1024, 64 * 1024, 16 * 1024
-SECTOR = 16 * 1024  # sectors 0 (bootloader), 1 (record) and 2 (the slot's first) are 16 KB each
+APP_SIZES = re.compile(r"application: flash (\d+) B of its 48 KB at 0x0800C000, RAM (\d+) B of 128 KB")
+BOOT_SIZES = re.compile(r"bootloader: flash (\d+) B of its 32 KB at 0x08000000, RAM (\d+) B of 128 KB")
+FLASH_GOAL, RAM_GOAL, BOOT_GOAL = 48 * 1024, 64 * 1024, 32 * 1024  # BOOT_GOAL: sectors 0-1
+SECTOR = 16 * 1024  # sectors 0-1 (bootloader), 2 (record) and 3 (the slot's first) are 16 KB each
+BOOT_END = 2 * SECTOR  # the bootloader's sectors 0-1 (stm32f4_memory.ld)
+RECORD_END = BOOT_END + SECTOR  # the record sector 2; the slot follows
 
 # The numbers come from the test vectors (the spec as code), not from either codec.
 CONSTANTS = json.loads((ROOT / "protocol" / "vectors" / "constants.json").read_text())
@@ -97,16 +99,16 @@ def test_full_image_is_bootloader_record_and_application():
     app = (out / "latpanel.bin").read_bytes()
     lpfw = (out / "latpanel.lpfw").read_bytes()
     full = (out / "latpanel-full.bin").read_bytes()
-    assert 0 < len(boot) <= SECTOR
+    assert 0 < len(boot) <= BOOT_END
     image = read_image(lpfw)
-    assert image.load_address == 0x08008000 and image.payload == app
-    assert full == pad(boot, SECTOR) + pad(lpfw[:HEADER_SIZE], SECTOR) + app
-    # The chip boots from the bootloader's table (SP in RAM, reset vector in sector 0, Thumb) and
+    assert image.load_address == 0x0800C000 and image.payload == app
+    assert full == pad(boot, BOOT_END) + pad(lpfw[:HEADER_SIZE], SECTOR) + app
+    # The chip boots from the bootloader's table (SP in RAM, reset vector in sectors 0-1, Thumb) and
     # the bootloader jumps through the application's (reset vector in the slot).
     sp, pc = struct.unpack_from("<II", full, 0)
-    assert 0x20000000 < sp <= 0x20020000 and pc & 1 and 0x08000000 <= pc - 1 < 0x08004000
-    sp, pc = struct.unpack_from("<II", full, 2 * SECTOR)
-    assert 0x20000000 < sp <= 0x20020000 and pc & 1 and 0x08008000 <= pc - 1 < 0x08008000 + len(app)
+    assert 0x20000000 < sp <= 0x20020000 and pc & 1 and 0x08000000 <= pc - 1 < 0x08008000
+    sp, pc = struct.unpack_from("<II", full, RECORD_END)
+    assert 0x20000000 < sp <= 0x20020000 and pc & 1 and 0x0800C000 <= pc - 1 < 0x0800C000 + len(app)
     # The signature the application looks for (magic "LPBL", version, ~magic) at 0x08000200.
     magic, version, check = struct.unpack_from("<III", full, 0x200)
     assert (magic, version, check) == (0x4C42504C, boot_version(), 0x4C42504C ^ 0xFFFFFFFF)
@@ -319,9 +321,9 @@ def test_qemu_enter_bootloader_survives_the_reset_and_boot_or_reset_return(hex25
     payload = (out / "latpanel.bin").read_bytes()
     built = read_image((out / "latpanel.lpfw").read_bytes())
     # A record with another version than the built-in one: the application's INFO must report
-    # the record it was started from, read through the port's flash region at 0x08004000.
-    record = write_image(payload, 2, built.layout_id, 0x020304, 0x08008000)[:HEADER_SIZE]
-    link = Link(boot_qemu(full[:SECTOR] + pad(record, SECTOR) + full[2 * SECTOR:]))
+    # the record it was started from, read through the port's flash region at 0x08008000.
+    record = write_image(payload, 2, built.layout_id, 0x020304, 0x0800C000)[:HEADER_SIZE]
+    link = Link(boot_qemu(full[:BOOT_END] + pad(record, SECTOR) + full[RECORD_END:]))
     try:
         app = link.hello()
         assert app.flags == BOOTLOADER_PRESENT and app.firmware_version == 0x020304, app
@@ -352,7 +354,7 @@ def test_qemu_enter_bootloader_survives_the_reset_and_boot_or_reset_return(hex25
 def test_qemu_one_flipped_payload_byte_keeps_the_bootloader(hex256, boot_qemu):
     _, full = hex256
     flipped = bytearray(full)
-    flipped[2 * SECTOR + 1000] ^= 0x01
+    flipped[RECORD_END + 1000] ^= 0x01
     link = Link(boot_qemu(bytes(flipped)))
     try:
         info = link.hello()
@@ -360,7 +362,7 @@ def test_qemu_one_flipped_payload_byte_keeps_the_bootloader(hex256, boot_qemu):
         assert info.layout_id == 0 and info.firmware_version == boot_version()
         link.expect_nak("BOOT", b"", "NO_IMAGE")  # never jumps into an image that fails its CRC
         # UPDATE_BEGIN erases the record sector first; QEMU cannot, and the read-back says so.
-        link.expect_nak("UPDATE_BEGIN", full[SECTOR:SECTOR + HEADER_SIZE], "FLASH_ERROR")
+        link.expect_nak("UPDATE_BEGIN", full[BOOT_END:BOOT_END + HEADER_SIZE], "FLASH_ERROR")
         assert link.hello().flags == BOOTLOADER_PRESENT | IN_BOOTLOADER  # still serving
     finally:
         link.close()
@@ -368,12 +370,12 @@ def test_qemu_one_flipped_payload_byte_keeps_the_bootloader(hex256, boot_qemu):
 
 def test_qemu_bootloader_alone_serves_and_reports_flash_errors(hex256, boot_qemu):
     out, full = hex256
-    header = full[SECTOR:SECTOR + HEADER_SIZE]
+    header = full[BOOT_END:BOOT_END + HEADER_SIZE]
     payload = (out / "latpanel.bin").read_bytes()
     assert len(payload) > 1024  # the first KB of it is what FLASH_WRITE tries below
     # A blank chip after the bootloader was written: the record sector and the slot's first
     # sector erased (0xFF).
-    link = Link(boot_qemu(pad(full[:SECTOR], SECTOR) + b"\xff" * (2 * SECTOR)))
+    link = Link(boot_qemu(pad(full[:BOOT_END], BOOT_END) + b"\xff" * (2 * SECTOR)))
     try:
         info = link.hello()
         assert info.flags == BOOTLOADER_PRESENT | IN_BOOTLOADER and info.layout_id == 0, info
@@ -392,9 +394,9 @@ def test_qemu_bootloader_alone_serves_and_reports_flash_errors(hex256, boot_qemu
 
 def test_qemu_erase_and_record_write_fail_as_flash_error(hex256, boot_qemu):
     out, full = hex256
-    header = full[SECTOR:SECTOR + HEADER_SIZE]
+    header = full[BOOT_END:BOOT_END + HEADER_SIZE]
     # A power cut after UPDATE_BEGIN: the record sector erased, the application still in the slot.
-    link = Link(boot_qemu(full[:SECTOR] + b"\xff" * SECTOR + full[2 * SECTOR:]))
+    link = Link(boot_qemu(full[:BOOT_END] + b"\xff" * SECTOR + full[RECORD_END:]))
     try:
         info = link.hello()
         assert info.flags == BOOTLOADER_PRESENT | IN_BOOTLOADER and info.layout_id == 0, info

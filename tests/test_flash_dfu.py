@@ -20,7 +20,7 @@ from latpanel.errors import RuntimeFailure, UserError  # noqa: E402
 from latpanel.flash import dfu, dfuse  # noqa: E402
 from latpanel.flash.image import write_image  # noqa: E402
 
-BOOT, RECORD, SLOT = 0x08000000, 0x08004000, 0x08008000
+BOOT, RECORD, SLOT = 0x08000000, 0x08008000, 0x0800C000
 VID, PID = 0x0483, 0xDF11
 
 
@@ -90,8 +90,7 @@ def test_install_onto_a_blank_chip_writes_bootloader_record_and_payload_and_noth
     assert chip.violations == []
     # exactly the touched sectors, the record's first
     erases = [(e[1], e[2]) for e in chip.log if e[0] == "erase"]
-    assert erases == [(RECORD, 0x4000), (BOOT, 0x4000), (0x08008000, 0x4000), (0x0800C000, 0x4000),
-                      (0x08010000, 0x10000)]
+    assert erases == [(RECORD, 0x4000), (BOOT, 0x4000), (0x0800C000, 0x4000), (0x08010000, 0x10000)]
     # the record is written last, after everything else was written and read back
     log = chip.log
     record_write = next(i for i, e in enumerate(log) if e[0] == "write" and e[1] == RECORD)
@@ -106,9 +105,9 @@ def test_install_onto_a_blank_chip_writes_bootloader_record_and_payload_and_noth
 
     assert summary["serial"] == chip.serial
     assert summary["bytes_written"] == len(boot) + 36 + len(payload)
-    assert summary["sectors_erased"] == 5
+    assert summary["sectors_erased"] == 4
     assert summary["version"] == "1.2.3" and summary["layout_id"] == 0x5A17C0DE
-    assert seen[-1][0] == seen[-1][1] == 5 * 0x4000 - 0x4000 + 0x10000 + 2 * summary["bytes_written"]
+    assert seen[-1][0] == seen[-1][1] == 3 * 0x4000 + 0x10000 + 2 * summary["bytes_written"]
     assert [d for d, _ in seen] == sorted(d for d, _ in seen)
 
 
@@ -118,7 +117,7 @@ def test_sectors_the_install_does_not_touch_keep_their_contents(tmp_path, make_b
     chip.flash[:] = random.Random(9).randbytes(FLASH_SIZE)  # an old application everywhere
     before = bytes(chip.flash)
     install(image_path, make_backend(chip))
-    touched = [(BOOT, 0x4000), (RECORD, 0x4000), (0x08008000, 0x4000), (0x0800C000, 0x4000)]
+    touched = [(BOOT, 0x4000), (RECORD, 0x4000), (0x0800C000, 0x4000), (0x08010000, 0x10000)]
     assert chip.flash == expected_flash(boot, image[:36], payload, before, touched)
 
 
@@ -235,9 +234,9 @@ def test_an_image_for_the_host_board_is_refused_before_anything_is_sent(tmp_path
 
 
 def test_an_image_linked_for_another_address_is_refused(tmp_path, make_backend):
-    image_path, *_ = make_files(tmp_path, load_address=0x08004000)
+    image_path, *_ = make_files(tmp_path, load_address=0x08008000)
     backend = make_backend(ModelChip())
-    with pytest.raises(UserError, match="linked for 0x08004000; the application slot starts at 0x08008000"):
+    with pytest.raises(UserError, match="linked for 0x08008000; the application slot starts at 0x0800c000"):
         install(image_path, backend)
     assert backend.calls == 0
 
@@ -269,12 +268,12 @@ def test_an_oversized_or_implausible_bootloader_is_refused(tmp_path, make_backen
     image_path, image, *_ = make_files(tmp_path)
     backend = make_backend(ModelChip())
     big = tmp_path / "big.bin"
-    big.write_bytes(fake_bootloader(0x4001))
-    with pytest.raises(UserError, match="is 16385 bytes; sector 0 holds 16384"):
+    big.write_bytes(fake_bootloader(0x8001))
+    with pytest.raises(UserError, match="is 32769 bytes; sectors 0-1 hold 32768"):
         install(image_path, backend, bootloader=big)
-    application = tmp_path / "app.bin"  # linked for the slot: its reset vector is past sector 0
+    application = tmp_path / "app.bin"  # linked for the slot: its reset vector is past sectors 0-1
     application.write_bytes(struct.pack("<II", 0x20020000, SLOT + 0x201) + bytes(1000))
-    with pytest.raises(UserError, match="reset vector 0x08008201 is not a Thumb address inside it"):
+    with pytest.raises(UserError, match="reset vector 0x0800c201 is not a Thumb address inside it"):
         install(image_path, backend, bootloader=application)
     with pytest.raises(UserError, match="is a .lpfw image; the bootloader is the raw bootloader.bin"):
         install(image_path, backend, bootloader=image_path)
@@ -288,7 +287,7 @@ def test_an_oversized_or_implausible_bootloader_is_refused(tmp_path, make_backen
 def test_an_image_larger_than_the_chips_flash_is_refused_before_erasing(tmp_path, make_backend):
     image_path, *_ = make_files(tmp_path, payload_size=480 * 1024 + 1)
     chip = ModelChip(alt_strings=["@Internal Flash  /0x08000000/04*016Kg,01*064Kg,03*128Kg"])  # a 512 KB part
-    with pytest.raises(UserError, match=r"the payload \(491521 bytes at 0x08008000\) does not fit .*512 KB") as err:
+    with pytest.raises(UserError, match=r"the payload \(491521 bytes at 0x0800c000\) does not fit .*512 KB") as err:
         install(image_path, make_backend(chip))
     assert err.value.exit_status == 2
     assert chip.log == [] and not any(r[0] == "DNLOAD" for r in chip.requests)

@@ -18,7 +18,7 @@ from latpanel.flash.pack import version_from_header
 
 ROOT = Path(__file__).resolve().parents[1]
 PAYLOAD = bytes(range(256)) * 5 + b"tail"
-ARGS = dict(board_id=2, layout_id=0x17B93211, firmware_version=0x000102, load_address=0x08008000)
+ARGS = dict(board_id=2, layout_id=0x17B93211, firmware_version=0x000102, load_address=0x0800C000)
 
 
 def image() -> bytes:
@@ -37,13 +37,13 @@ def test_round_trip_and_exact_header_bytes():
     data = image()
     assert len(data) == HEADER_SIZE + len(PAYLOAD) and HEADER_SIZE == 36
     head = struct.pack("<4sHHHHIIIII", b"LPFW", 1, 36, 2, 0, 0x17B93211, 0x102, len(PAYLOAD), zlib.crc32(PAYLOAD),
-                       0x08008000)
+                       0x0800C000)
     assert data == head + struct.pack("<I", zlib.crc32(head)) + PAYLOAD
     img = read_image(data)
     assert isinstance(img, FirmwareImage)
     assert (img.format_version, img.header_size, img.board_id, img.flags, img.layout_id, img.firmware_version,
             img.payload_size, img.payload_crc, img.load_address) == (1, 36, 2, 0, 0x17B93211, 0x102, len(PAYLOAD),
-                                                                     zlib.crc32(PAYLOAD), 0x08008000)
+                                                                     zlib.crc32(PAYLOAD), 0x0800C000)
     assert img.payload == PAYLOAD and img.header_crc == zlib.crc32(data[:32])
     assert read_image(write_image(b"x", 1, 0, 0, 0)).payload == b"x"
 
@@ -121,7 +121,7 @@ def test_pack_cli(tmp_path, capsys):
     assert line.count("\n") == 1 and str(out) in line and f"0x{zlib.crc32(PAYLOAD):08x}" in line
     img = read_image(out.read_bytes())
     assert (img.board_id, img.layout_id, img.firmware_version, img.load_address) == (2, 0x17B93211, 0x020304,
-                                                                                     0x08008000)
+                                                                                     0x0800C000)
     assert pack_main(["--board", "host", "--layout-id", "1", "--version", "1.2.3", "--load-address", "0",
                       str(tmp_path / "p.bin"), "-o", str(out)]) == 0
     img = read_image(out.read_bytes())
@@ -173,4 +173,4 @@ def test_make_firmware_host_writes_lpfw():
 @pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None, reason="arm-none-eabi-gcc not installed")
 def test_make_firmware_stm32f4_writes_lpfw():
     out, stdout = build("stm32f4")
-    check_built(out, stdout, 2, out / "latpanel.bin", 0x08008000)
+    check_built(out, stdout, 2, out / "latpanel.bin", 0x0800C000)

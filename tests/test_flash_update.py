@@ -379,7 +379,7 @@ def test_an_image_for_another_board_is_refused_before_anything_is_sent_but_hello
     board.install(make_image(version=V010))
     before = bytes(board.flash)
     with pytest.raises(UserError, match=r"board STM32F405/407 \(2\).*host port \(simulator\) \(1\)"):
-        run(board, make_image(board=2, load=0x08008000))
+        run(board, make_image(board=2, load=0x0800C000))
     assert {k for _, k in board.log} == {"HELLO"} and bytes(board.flash) == before and board.mode == "app"
 
 
@@ -401,8 +401,8 @@ def test_a_board_without_bootloader_is_a_runtime_failure_naming_dfu():
 
 def test_an_image_linked_for_another_address_is_refused_before_the_device_is_touched():
     board = FakeBoard(board_id=2)
-    with pytest.raises(UserError, match="0x08004000"):
-        run(board, make_image(board=2, load=0x08004000))
+    with pytest.raises(UserError, match="0x08008000"):
+        run(board, make_image(board=2, load=0x08008000))
     assert {k for _, k in board.log} == {"HELLO"}
 
 

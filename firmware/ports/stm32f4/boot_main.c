@@ -10,6 +10,7 @@
 #include "lp_port.h"
 #include "stm32f4_port.h"
 #include "stm32f4_regs.h"
+#include "usb_otg_fs_regs.h"
 
 typedef void (*vector)(void);
 
@@ -78,16 +79,21 @@ __attribute__((noreturn)) void lp_boot_reset_handler(void)
     lp_stm32_clock_init();
     lp_stm32_micros_init();
     lp_stm32_link_init();
-    lp_boot_init();
+    lp_boot_init(); /* writes the boot flush 0x00 (to USART1: no USB host has sent yet) */
+    lp_stm32_usb_init(); /* CDC only, "latpanel bootloader"; off without the crystal and under QEMU */
     for (;;) {
         lp_boot_poll();
+        if (lp_stm32_usb_attention) {
+            lp_stm32_usb_poll(); /* the controller's events, in this one context (lp_usb_dcd.h) */
+        }
     }
 }
 
 #define IRQ(n) (16 + (n))
 #define VECTORS (16 + 82) /* STM32F405/407: 82 interrupts */
 
-/* Only USART1 is used; everything else parks in the fault handlers (runtime.c). */
+/* Only USART1 (QEMU's receive interrupt) and OTG_FS are used; everything else parks in the fault
+ * handlers (runtime.c). */
 __attribute__((used, section(".boot_vectors"))) static const vector boot_vectors[VECTORS] = {
     (vector)&__stack_top,
     lp_boot_reset_handler,
@@ -95,5 +101,7 @@ __attribute__((used, section(".boot_vectors"))) static const vector boot_vectors
     [3 ... 6] = lp_stm32_hard_fault_handler, /* HardFault, MemManage, BusFault, UsageFault */
     [7 ... IRQ(IRQ_USART1) - 1] = lp_stm32_default_handler,
     [IRQ(IRQ_USART1)] = lp_stm32_usart1_irq,
-    [IRQ(IRQ_USART1) + 1 ... VECTORS - 1] = lp_stm32_default_handler,
+    [IRQ(IRQ_USART1) + 1 ... IRQ(IRQ_OTG_FS) - 1] = lp_stm32_default_handler,
+    [IRQ(IRQ_OTG_FS)] = lp_stm32_otg_fs_irq, /* flags lp_stm32_usb_attention (usb_otg_fs.c) */
+    [IRQ(IRQ_OTG_FS) + 1 ... VECTORS - 1] = lp_stm32_default_handler,
 };

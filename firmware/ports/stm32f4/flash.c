@@ -1,7 +1,9 @@
-/* lp_port_flash_*: the update region is MCU sectors 1-11 (RM0090 table 5), 0x08004000 to the end
- * of flash. Region sector 0 = MCU sector 1 (16 KB, the record sector); region sectors 1... = MCU
- * sectors 2-11 (16, 16, 64, 128 x 7 KB), the application slot at 0x08008000. Sector 0 (the
- * bootloader) is outside the region, so no message can erase it. Shared by both programs: the
+/* lp_port_flash_*: the update region is the record sector and the application slot, MCU sectors
+ * 2-11 (RM0090 table 5), from the record sector (stm32f4_memory.ld's RECORD, 0x08008000) to the end
+ * of flash. Region sector 0 = MCU sector 2 (16 KB, the record sector); region sectors 1... = MCU
+ * sectors 3-11 (16, 64, 128 x 7 KB), the application slot at 0x0800C000 (APP). The bootloader's
+ * sectors (0-1) are outside the region, so no message can erase them. The addresses come from the
+ * linker (stm32f4_memory.ld), the one place that states the map. Shared by both programs: the
  * bootloader writes, the application reads the record (its INFO version). */
 #include <string.h>
 
@@ -10,11 +12,12 @@
 #include "stm32f4_regs.h"
 
 #define FLASH_BASE 0x08000000u
-#define REGION_BASE 0x08004000u /* MCU sector 1 */
-#define SLOT_ADDRESS 0x08008000u /* MCU sector 2: SPEC section 8, the image's load_address */
+#define REGION_BASE ((uint32_t)(uintptr_t)&lp_stm32_record_sector) /* MCU sector 2 */
+#define SLOT_ADDRESS ((uint32_t)(uintptr_t)lp_stm32_app_vectors)    /* SPEC section 8: the image's load_address */
 #define FLASH_END_1M 0x08100000u
+#define MCU_SECTORS 12u
 
-/* MCU sector k (1..11): its start address and size */
+/* MCU sector k (0..11): its start address and size */
 static uint32_t mcu_sector_start(uint32_t k)
 {
     if (k <= 4u) {
@@ -26,6 +29,13 @@ static uint32_t mcu_sector_start(uint32_t k)
 static uint32_t mcu_sector_size(uint32_t k)
 {
     return k < 4u ? 0x4000u : k == 4u ? 0x10000u : 0x20000u;
+}
+
+/* The MCU sector the region starts with (the record sector: stm32f4_memory.ld asserts that it is a
+ * 16 KB sector of 1-3, so the division is exact). */
+static uint32_t region_first_sector(void)
+{
+    return (REGION_BASE - FLASH_BASE) / 0x4000u;
 }
 
 size_t lp_port_flash_size(void)
@@ -42,10 +52,10 @@ size_t lp_port_flash_size(void)
 
 bool lp_port_flash_sector(uint32_t index, uint32_t *offset, uint32_t *size)
 {
-    if (index > 10u) {
+    if (index >= MCU_SECTORS - region_first_sector()) {
         return false;
     }
-    const uint32_t k = index + 1u, start = mcu_sector_start(k) - REGION_BASE, len = mcu_sector_size(k);
+    const uint32_t k = index + region_first_sector(), start = mcu_sector_start(k) - REGION_BASE, len = mcu_sector_size(k);
     if (start + len > lp_port_flash_size()) {
         return false; /* 512 KB parts end after sector 7 */
     }
@@ -65,7 +75,7 @@ static int sector_at(uint32_t offset)
     uint32_t start, size;
     for (uint32_t i = 0; lp_port_flash_sector(i, &start, &size); i++) {
         if (start == offset) {
-            return (int)i + 1;
+            return (int)(i + region_first_sector());
         }
     }
     return -1;

@@ -167,6 +167,10 @@ size_t lp_stm32_usart_write(const uint8_t *buf, size_t len)
 
 void lp_stm32_link_drain(void)
 {
+    const lp_stm32_link_ops *other = lp_stm32_link_other;
+    if (other != NULL && other->drain != NULL) {
+        other->drain();
+    }
     if (!(RCC->APB2ENR & RCC_APB2ENR_USART1) || !(USART1->CR1 & USART_CR1_UE)) {
         return; /* never set up: nothing queued */
     }

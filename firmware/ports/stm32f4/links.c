@@ -113,7 +113,28 @@ static size_t links_write(const uint8_t *buf, size_t len)
     return mux.active == LINK_USB ? lp_usb_link_write(buf, len) : lp_stm32_usart_write(buf, len);
 }
 
-static const lp_stm32_link_ops links = {links_read, links_write, links_take_break};
+/* Before a reset (lp_port_reset, through lp_stm32_link_drain): the ACK of RESET, BOOT or
+ * ENTER_BOOTLOADER should reach a USB host before the device leaves the bus. The events are
+ * delivered here, in the caller's context (the main loop's, the only one that calls the USB core),
+ * until the host has taken every queued reply or LP_STM32_USB_DRAIN_US have passed: a host that
+ * reads nothing costs that much, once. A host that misses the ACK anyway copes (SPEC section 6:
+ * it opens the port again and resends). */
+#ifndef LP_STM32_USB_DRAIN_US
+#define LP_STM32_USB_DRAIN_US 5000u /* 5 full-speed frames: a reply of 1 KB is 17 bulk packets */
+#endif
+
+static void links_drain(void)
+{
+    const uint32_t t0 = lp_port_micros();
+    for (uint32_t passes = 0; passes < 1000000u && !lp_usb_link_tx_done(); passes++) {
+        if (lp_port_micros() - t0 >= LP_STM32_USB_DRAIN_US) {
+            return;
+        }
+        lp_stm32_usb_poll();
+    }
+}
+
+static const lp_stm32_link_ops links = {links_read, links_write, links_take_break, links_drain};
 
 void lp_stm32_links_update(void)
 {

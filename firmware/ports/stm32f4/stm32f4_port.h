@@ -1,7 +1,8 @@
 /* Internal interface between the files of the STM32F4 port (not seen by the core).
  *
- * Two programs are linked from these files (README.md): the bootloader in sector 0
- * (boot_main.c + clock, link, timebase, flash, system, runtime) and the application at 0x08008000
+ * Two programs are linked from these files (README.md): the bootloader in sectors 0-1
+ * (boot_main.c + clock, link, timebase, flash, system, runtime, the USB device) and the application
+ * at 0x0800C000
  * (startup.c, main.c, drive.c + the same shared files). */
 #ifndef STM32F4_PORT_H
 #define STM32F4_PORT_H
@@ -49,11 +50,13 @@ typedef struct {
     size_t (*read)(uint8_t *buf, size_t max);
     size_t (*write)(const uint8_t *buf, size_t len);
     bool (*take_break)(void);
+    void (*drain)(void); /* before a reset: bounded, until the host has the last reply */
 } lp_stm32_link_ops;
 extern const lp_stm32_link_ops *lp_stm32_link_other; /* NULL: USART1 alone (the bootloader's always) */
 /* Received bytes wait in the ring. */
 bool lp_stm32_link_rx_pending(void);
-/* Waits (bounded) until the last queued byte has left the wire, before a reset cuts it off. */
+/* Waits (bounded) until the last queued byte has left the wire, before a reset cuts it off: the
+ * links' drain first when they are set (USB: links.c), then USART1's. */
 void lp_stm32_link_drain(void);
 
 /* Link counters: nothing is dropped silently; readable with a debugger. */
@@ -130,8 +133,10 @@ extern const lp_stm32_boot_signature lp_stm32_boot_signature_at; /* the address,
 #define LP_STM32_BOOT_REQUEST 0x51455242u /* "BREQ" */
 extern volatile uint32_t lp_stm32_boot_request[2];
 
-/* The application's vector table, the first words of the slot (LP_STM32_APP_VECTORS). */
+/* The application's vector table, the first words of the slot (ORIGIN(APP), stm32f4_memory.ld). */
 extern const uint32_t lp_stm32_app_vectors[];
+/* The record sector (ORIGIN(RECORD)): the start of lp_port_flash_*'s region (flash.c). */
+extern const uint8_t lp_stm32_record_sector;
 
 /* interrupt handlers (the vector tables in startup.c and boot_main.c) */
 void lp_stm32_tim3_irq(void);

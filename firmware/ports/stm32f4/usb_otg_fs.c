@@ -44,8 +44,12 @@
 #include <stddef.h>
 #include <string.h>
 
+#ifdef LP_STM32_BOOTLOADER
+#include "lp_boot.h"
+#else
 #include "lp_core.h"
 #include "lp_layout.h"
+#endif
 #include "lp_port.h"
 #include "lp_usb.h"
 #include "lp_usb_config.h"
@@ -496,8 +500,14 @@ void lp_stm32_otg_fs_irq(void)
 /* 34.17.1 "Core initialization" and 34.17.3 "Device initialization". */
 void lp_stm32_usb_init(void)
 {
+#ifdef LP_STM32_BOOTLOADER
+    /* the bootloader's strings (protocol/SPEC.md section 6): "latpanel bootloader", no layout id
+     * (it serves whatever image it is given), bcdDevice from LP_BOOT_VERSION */
+    static const lp_usb_identity identity = {"latpanel bootloader", 0u, LP_USB_BCD_VERSION(LP_BOOT_VERSION)};
+#else
     /* the strings: "latpanel <layout> <layout id>", bcdDevice from the firmware version */
     static const lp_usb_identity identity = LP_USB_LAYOUT_IDENTITY;
+#endif
     memset(&usb, 0, sizeof usb);
     lp_stm32_usb_attention = lp_stm32_usb_configured = false;
     if (lp_stm32_clock.source != LP_CLOCK_PLL_HSE) {

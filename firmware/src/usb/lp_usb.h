@@ -110,6 +110,11 @@ size_t lp_usb_link_write(const uint8_t *buf, size_t len);
 /* The interface replies go out on. */
 lp_usb_link_iface lp_usb_link_route(void);
 
+/* True when the host has taken every reply byte queued (the packets that carry them, and a
+ * zero-length one that ends them, have completed), or when nothing can go (not configured): what
+ * a port waits for, bounded, before a reset takes the device off the bus (SPEC section 6). */
+bool lp_usb_link_tx_done(void);
+
 /* CDC: the host's last SET_CONTROL_LINE_STATE DTR bit (noted, not acted on: bytes wait in the ring
  * until the host reads, whether or not a terminal raised DTR). */
 bool lp_usb_cdc_dtr(void);

@@ -290,6 +290,11 @@ void lp_usb_link_halt_changed(uint8_t ep_addr, bool halted)
     arm_outs();
 }
 
+bool lp_usb_link_tx_done(void)
+{
+    return !configured() || (link.tx_len == 0 && !link.in_armed[link.route] && !link.zlp_due[link.route]);
+}
+
 void lp_usb_link_start(void)
 {
     lp_usb_link_reset();

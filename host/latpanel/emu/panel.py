@@ -23,9 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UserError
+from ..flash.stm32f4_map import BOOT_SIZE
 from .machine import FLASH_BASE, FLASH_SIZE, Fault
 
-BOOT_SECTOR_END = 0x4000  # sector 0: the bootloader (firmware/ports/stm32f4/README.md)
+BOOT_SECTOR_END = BOOT_SIZE  # sectors 0-1: the bootloader (stm32f4_memory.ld, latpanel.flash.stm32f4_map)
 
 
 def read_image(path: str | os.PathLike) -> bytes:

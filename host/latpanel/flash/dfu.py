@@ -2,8 +2,9 @@
 bootloader (BOOT0 high, reset; USB 0483:df11), over libusb (pyusb).
 
 It writes the three things the chip needs (protocol/SPEC.md section 8): the bootloader at
-0x08000000 (sector 0), the payload at the image's load_address (0x08008000, the application slot)
-and, last, the record (the image's 36-byte .lpfw header) at 0x08004000 (sector 1). Every touched
+0x08000000 (sectors 0-1), the payload at the image's load_address (0x0800C000, the application
+slot) and, last, the record (the image's 36-byte .lpfw header) at 0x08008000 (sector 2; the map is
+stm32f4_memory.ld's, latpanel.flash.stm32f4_map). Every touched
 sector is erased first, everything is read back and compared, and only then is the record written:
 a chip unplugged at any moment before that has no record, so its bootloader never starts a
 half-written application. Then the device leaves DFU and resets into the new bootloader.
@@ -19,15 +20,15 @@ import time
 from pathlib import Path
 
 from ..errors import RuntimeFailure, UserError
-from . import dfuse
+from . import dfuse, stm32f4_map
 from .image import BOARD_STM32F4, MAGIC, read_image, version_text
 
 DEFAULT_VID, DEFAULT_PID = 0x0483, 0xDF11  # STMicroelectronics, "STM32 BOOTLOADER" (DfuSe)
 
-BOOTLOADER_ADDRESS = 0x08000000  # sector 0
-BOOTLOADER_MAX = 0x4000          # 16 KB: sector 0 alone; sector 1 is the record's
-RECORD_ADDRESS = 0x08004000      # sector 1
-SLOT_START = 0x08008000          # the application slot: the image's load_address
+BOOTLOADER_ADDRESS = stm32f4_map.BOOT_ADDRESS  # sectors 0-1
+BOOTLOADER_MAX = stm32f4_map.BOOT_SIZE          # 32 KB; sector 2 is the record's
+RECORD_ADDRESS = stm32f4_map.RECORD_ADDRESS     # sector 2
+SLOT_START = stm32f4_map.SLOT_ADDRESS           # the application slot: the image's load_address
 BOOTLOADER_FILE = "bootloader.bin"
 
 # A Cortex-M4 vector table starts with the initial stack pointer (in SRAM or CCM RAM) and the
@@ -91,7 +92,7 @@ def _check_bootloader(data: bytes, path: Path) -> None:
     if data.startswith(MAGIC):
         raise UserError(f"bootloader {path} is a .lpfw image; the bootloader is the raw {BOOTLOADER_FILE}")
     if len(data) > BOOTLOADER_MAX:
-        raise UserError(f"bootloader {path} is {len(data)} bytes; sector 0 holds {BOOTLOADER_MAX} "
+        raise UserError(f"bootloader {path} is {len(data)} bytes; sectors 0-1 hold {BOOTLOADER_MAX} "
                         f"(the record sector follows at 0x{RECORD_ADDRESS:08x})")
     if len(data) < 8:
         raise UserError(f"bootloader {path} is {len(data)} bytes, too short for a vector table")

@@ -17,9 +17,10 @@ import zlib
 from pathlib import Path
 
 from ..errors import UserError
+from . import stm32f4_map
 from .image import BOARD_IDS, BOARD_STM32F4, HEADER_SIZE, read_image, version_text, write_image
 
-DEFAULT_LOAD_ADDRESS = {BOARD_STM32F4: 0x08008000}  # the slot after the bootloader and the record sector
+DEFAULT_LOAD_ADDRESS = {BOARD_STM32F4: stm32f4_map.SLOT_ADDRESS}  # the slot after the bootloader and the record sector
 
 _DEFINE = re.compile(r"^[ \t]*#[ \t]*define[ \t]+LP_FIRMWARE_VERSION[ \t]+(.+?)[ \t]*(?:/[*/].*)?$", re.M)
 _INT = r"(0[xX][0-9a-fA-F]+|\d+)[uUlL]*"
@@ -127,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
     ver.add_argument("--version", metavar="V", help="MAJOR.MINOR.PATCH or the INFO integer")
     ver.add_argument("--version-from", metavar="HEADER", help="parse LP_FIRMWARE_VERSION from this C header")
     parser.add_argument("--load-address", metavar="A",
-                        help="payload address (0x... ok); default 0x08008000 for stm32f4, 0 for host")
+                        help=f"payload address (0x... ok); default 0x{stm32f4_map.SLOT_ADDRESS:08x} for stm32f4, 0 for host")
     try:
         args = parser.parse_args(argv)
         board = parse_board(args.board)

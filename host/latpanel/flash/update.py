@@ -32,10 +32,11 @@ from ..protocol.messages import (Ack, Boot, EnterBootloader, FlashErase, FlashWr
                                  Reset, Sector, Slot, UpdateBegin, UpdateVerify)
 from ..protocol.constants import BOARD_NAMES, board_text
 from .image import BOARD_HOST, BOARD_STM32F4, FirmwareImage, version_text
+from . import stm32f4_map
 
 # Where each board's application slot starts (SPEC section 8 table): an image linked for another
 # address is refused before the device is touched, not by the bootloader after the old image is gone.
-SLOT_ADDRESS = {BOARD_HOST: 0, BOARD_STM32F4: 0x08008000}
+SLOT_ADDRESS = {BOARD_HOST: 0, BOARD_STM32F4: stm32f4_map.SLOT_ADDRESS}
 
 HELLO_RETRY_S = 0.5  # the longest wait between two HELLOs (protocol.hello_backoff)
 READ_POLL_S = 0.002

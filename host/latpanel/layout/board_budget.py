@@ -56,10 +56,11 @@ FRAME_BUF_TAIL_B = 12       # lp_frame_buf's fields after rgb[] (2 x u8 + u16 + 
 # the 4 B gap before .bss (8-byte aligned): the RAM figure is an upper bound within 16 B; the stack
 # and the NOINIT region come from the linker script. Flash: .text + .ARM.exidx + .data, about
 # 27929 ... 28133 B with protocol 1.1 (the code changes a little with the layout: module loops,
-# select addressing, 16-bit tables), taken as 28136 B: the flash figure is an upper bound. Of these,
-# the USB device (firmware/src/usb with CDC and HID, ports/stm32f4/usb_otg_fs.c and links.c) takes
+# select addressing, 16-bit tables), taken as 28136 B; the drain of USB's replies before a reset and
+# the record sector's address from the linker (flash.c) add 132 B, so 28268 B: the flash figure is
+# an upper bound. Of these, the USB device (firmware/src/usb with CDC and HID, ports/stm32f4/usb_otg_fs.c and links.c) takes
 # about 10.8 KB of flash and 4.35 KB of RAM (its transmit ring alone 2 KB, its receive slots 1.1 KB).
-FIXED_FLASH_B = 28136
+FIXED_FLASH_B = 28268
 FIXED_RAM_B = 13740 + 4
 
 @dataclass(frozen=True)
