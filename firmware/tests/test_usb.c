@@ -1072,12 +1072,15 @@ static void stream_zlp(void)
         }
         size_t sizes[] = {128, 100, 64, 63, 126, 1};
         for (size_t t = 0; t < COUNT(sizes); t++) {
+            CHECK(lp_usb_link_tx_done());
             CHECK(lp_usb_link_write(msg, sizes[t]) == sizes[t]);
             size_t total = 0, len;
             int packets = 0, zlps = 0;
             for (int p = 0; p < 20; p++) {
                 uint8_t pkt[64];
+                const bool done = lp_usb_link_tx_done(); /* what a drain before a reset waits for */
                 int r = lp_usb_host_in(s->in, pkt, sizeof pkt, &len);
+                CHECKF(done == (r == 1), "%s %zu: tx_done %d before an IN that gave %d", s->name, sizes[t], done, r);
                 if (r == 1) {
                     break;
                 }
