@@ -121,13 +121,16 @@ def test_latpanel_flash_over_usbip_updates_the_emulated_stm32f4(tmp_path, built)
         assert done.returncode == 0, done.stderr
         summary = json.loads(done.stdout)
         assert summary["old_version"] == "0.1.0" and summary["new_version"] == "0.1.1", summary
+        # the application's end and the appended bytes lie in the slot's second sector (64 KB from
+        # 16 KB into the slot); the first is unchanged and skipped
+        assert base.payload_size > 0x4000 and summary["sectors_written"] == 1, summary
 
         after = cli("info", "--port", url, "--json", timeout=600)
         assert after.returncode == 0, after.stderr
         got = json.loads(after.stdout)
         assert got["mode"] == "application", got
         assert got["info"]["firmware_version"] == 0x000101 and got["info"]["board_id"] == 2
-        assert got["info"]["layout_id"] == base.layout_id
+        assert got["info"]["layout_id"] == f"{base.layout_id:08x}"
     finally:
         stop(proc)
     # what the chip's flash holds (the file is its 1 MB from 0x08000000): the new record and payload

@@ -84,7 +84,7 @@ int lp_port_flash_write(uint32_t offset, const uint8_t *data, uint32_t len);
 int lp_port_flash_read(uint32_t offset, uint8_t *data, uint32_t len);
 
 /* The address the application slot's first byte runs at: an image's load_address must equal it
- * (STM32F4 0x08008000, host port 0). */
+ * (STM32F4 0x0800C000, stm32f4_memory.ld; host port 0). */
 uint32_t lp_port_slot_address(void);
 
 /* ---- bootloader hand-over ---- */

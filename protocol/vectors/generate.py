@@ -213,7 +213,7 @@ def message_vectors() -> list[dict]:
         ("CREDIT", 6, {"last_seq": 6, "credits": 3, "shown_frame_id": 7, "shown_frame_crc": zlib.crc32(frame)}),
         ("ENTER_BOOTLOADER", 20, {"key": UPDATE["enter_bootloader_key"]}),
         ("GET_SLOT", 21, {"first": 0}),
-        ("UPDATE_BEGIN", 22, {"data": lpfw_header(2, 0x0E9EF8AC, 0x000200, chunk, 0x08008000).hex()}),
+        ("UPDATE_BEGIN", 22, {"data": lpfw_header(2, 0x0E9EF8AC, 0x000200, chunk, 0x0800C000).hex()}),
         ("FLASH_ERASE", 23, {"offset": 0x4000}),
         ("FLASH_WRITE", 24, {"offset": 0x4000, "data_crc": zlib.crc32(chunk), "data": chunk.hex()}),
         ("UPDATE_VERIFY", 25, {}),

@@ -45,7 +45,11 @@ void lp_host_clock_monotonic(void);
 void lp_host_clock_set_us(uint32_t us);
 void lp_host_clock_advance_us(uint32_t us);
 
-/* ---- flash: the STM32F4's sectors 1-11 (protocol/SPEC.md section 8), record sector first ---- */
+/* ---- flash: the sizes of the STM32F4's sectors 1-11 (protocol/SPEC.md section 8), record sector
+ * first. The STM32F4's own region is now sectors 2-11 (its bootloader takes 0-1, for its USB
+ * device): its slot (16, 64, 128 x 7 KB) is this slot without the first 16 KB sector, so every
+ * sector size and boundary the boot core meets there is met here too; the file's size stays, so
+ * flash files of earlier runs still open. ---- */
 
 #define LP_HOST_FLASH_SIZE (1008u * 1024u)
 #define LP_HOST_FLASH_SECTORS 11u

@@ -44,7 +44,7 @@ uint32_t lp_port_micros(void)
 }
 
 /* ---- flash: NOR semantics (erase sets 0xFF, a write only clears bits), so code written against
- * it behaves as on the STM32; the same sector sizes as the STM32F4's sectors 1-11 ---- */
+ * it behaves as on the STM32; the sector sizes of the STM32F4's sectors 1-11 (lp_host.h) ---- */
 
 static const uint32_t sector_kb[LP_HOST_FLASH_SECTORS] = {16, 16, 16, 64, 128, 128, 128, 128, 128, 128, 128};
 

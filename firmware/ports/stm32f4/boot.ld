@@ -1,5 +1,5 @@
-/* The bootloader of the STM32F405/407, linked for sector 0 (16 KB: a bigger bootloader fails to
- * link). Its vector table comes first (the chip boots from it), then its signature at the fixed
+/* The bootloader of the STM32F405/407, linked for sectors 0-1 (BOOT, 32 KB: a bigger bootloader
+ * fails to link). Its vector table comes first (the chip boots from it), then its signature at the fixed
  * address the application checks (stm32f4_memory.ld). */
 ENTRY(lp_boot_reset_handler)
 

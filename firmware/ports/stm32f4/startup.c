@@ -1,4 +1,4 @@
-/* The application's vector table (the first words of the slot, 0x08008000) and reset handler.
+/* The application's vector table (the first words of the slot, 0x0800C000) and reset handler.
  * The bootloader (boot_main.c) jumps here with its VTOR set; a debugger may too. */
 #include <stdint.h>
 

@@ -1,4 +1,4 @@
-/* The application of the STM32F405/407, linked for the slot at 0x08008000 (the memory map, the
+/* The application of the STM32F405/407, linked for the slot at 0x0800C000 (the memory map, the
  * boot request and the bootloader's signature are in stm32f4_memory.ld). It runs the same when
  * the bootloader or a debugger starts it: its reset handler points VTOR at its own table. */
 ENTRY(lp_reset_handler)

@@ -41,7 +41,8 @@ from .build import sim_library
 NS_PER_BIT = 48  # the host firmware's shift clock: 21 MHz SPI (ports/host/main.c)
 # Host -> device bytes are fed in while at most this much virtual time passes between top-ups.
 FEED_STEP_NS = 100_000
-# The host port's flash (LP_HOST_FLASH_SIZE: the STM32F4's sectors 1-11, protocol/SPEC.md section 8).
+# The host port's flash (LP_HOST_FLASH_SIZE: the sizes of the STM32F4's sectors 1-11, protocol/SPEC.md
+# section 8).
 FLASH_FILE_SIZE = 1008 * 1024
 
 
