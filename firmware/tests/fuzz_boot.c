@@ -275,7 +275,7 @@ int main(int argc, char **argv)
     begin_patched(&s, 0x01);
     s16(&s, 2); /* board_id: WRONG_BOARD */
     begin_patched(&s, 0x02);
-    s32(&s, 0x08008000u); /* load_address: BAD_VALUE */
+    s32(&s, 0x0800C000u); /* load_address (the STM32F4 slot's): BAD_VALUE */
     begin_patched(&s, 0x08);
     s32(&s, 0xFFFFFFFFu); /* payload_size: TOO_LARGE */
     begin_patched(&s, 0x20);

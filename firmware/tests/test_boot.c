@@ -513,7 +513,7 @@ static void image_header(void)
     cases[2].f.header_size = 40;
     cases[3].f.flags = 1;
     cases[4].f.board_id = 2;
-    cases[5].f.load_address = 0x08008000u;
+    cases[5].f.load_address = 0x0800C000u; /* the STM32F4 slot's, not the host port's 0 */
     cases[6].f.payload_size = 0;
     cases[7].f.payload_size = SLOT_BYTES + 1u;
     cases[8].f.payload_size = SLOT_BYTES;
@@ -704,7 +704,7 @@ static void naks_begin(void)
     cases[2].f.header_size = 32;
     cases[3].f.flags = 0x8000;
     cases[4].f.board_id = 2;
-    cases[5].f.load_address = 0x08008000u;
+    cases[5].f.load_address = 0x0800C000u; /* the STM32F4 slot's, not the host port's 0 */
     cases[6].f.payload_size = 0;
     cases[7].f.payload_size = SLOT_BYTES + 4u;
     for (size_t i = 0; i < COUNT(cases); i++) {

@@ -1152,7 +1152,6 @@ static void hid_framing(void)
     poll_engine(2);
     CHECK(recv_stream(s, stream_buf, sizeof stream_buf) == 0);
 }
-#endif
 
 /* The bootloader on the same link: a bad HID report is a framing error there too (lp_boot.c),
  * and its replies come back on HID. */
@@ -1177,6 +1176,7 @@ static void boot_hid_break(void)
     CHECK(decode(stream_buf, got, r, COUNT(r)) == 2);
     CHECK(r[0].type == LP_TYPE_INFO && r[1].type == LP_TYPE_NAK && r[1].error == LP_ERR_FRAMING);
 }
+#endif
 
 /* A bus reset in the middle of a packet: the rings are emptied, the host enumerates again, sends
  * its flush (SPEC section 1) and is answered. */

@@ -27,9 +27,11 @@ function(lp_usb_test name defines)
   endforeach()
 endfunction()
 # all: the composite the host port serves; cdc_hid: a build within the STM32F4 OTG_FS's three IN
-# endpoints (lp_usb_config.h), whose requests and stream must work the same way.
+# endpoints (lp_usb_config.h), whose requests and stream must work the same way (the application);
 lp_usb_test(all "" cdc_requests hid_requests hid_framing boot_hid_break msos20)
 lp_usb_test(cdc_hid LP_USB_WITH_VENDOR=0 cdc_requests hid_requests hid_framing boot_hid_break)
+# cdc: the STM32F4 bootloader's build (firmware.mk's FW_BOOT_CFLAGS), CDC-ACM alone.
+lp_usb_test(cdc "LP_USB_WITH_VENDOR=0;LP_USB_WITH_HID=0" cdc_requests)
 
 # The core as a board compiles it, with the strict flags (objects only: no host header needed).
 lp_builds_tests(usb -I${LP_SRC_USB} -I${LP_CORE_DIR} -c ${LP_USB_SOURCES})
