@@ -66,7 +66,9 @@ def test_the_bootloader_is_a_cdc_device_named_latpanel_bootloader(built):
         info = app.until(Info)
         assert info.flags == BOOTLOADER_PRESENT, info  # the application
         app.send(EnterBootloader())
-        ack = app.until(Ack)  # drained before the reset: the host has it
+        # the reset waits (bounded) until the host has taken the ACK (links.c's drain); built with
+        # LP_STM32_USB_DRAIN_US=1 instead, the device left the bus first and this failed (DeviceGone)
+        ack = app.until(Ack)
         assert ack.acked_seq == app.seq - 1
         gone_after(app)
         assert panel.in_bootloader

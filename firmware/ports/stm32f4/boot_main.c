@@ -1,8 +1,9 @@
 /* The bootloader in sector 0: the chip's reset vector. It decides before it touches any
  * peripheral: when no ENTER_BOOTLOADER request is pending and the slot holds an image that passes
  * its checks (lp_boot_should_start_application), it hands over to the application at once;
- * otherwise it brings up the clock, TIM2 and USART1 and serves the update messages forever
- * (lp_boot_poll). BOOT and RESET come back here through a system reset (system.c), so this is
+ * otherwise it brings up the clock, TIM2, USART1 and USB (CDC-ACM only, "latpanel bootloader":
+ * usb_otg_fs.c, links.c) and serves the update messages forever (lp_boot_poll), replies to the
+ * link last used. BOOT and RESET come back here through a system reset (system.c), so this is
  * the only place that jumps. */
 #include <stdint.h>
 

@@ -11,8 +11,8 @@
  * decoder then sees CRC or framing errors, which STATS counts (lp_port.h: nothing lost silently).
  * QEMU 7.2's netduinoplus2 has no DMA controller: there the receive interrupt fills the ring.
  *
- * lp_port_link_* are USART1's, unless the application has put its links (links.c: USART1 and USB)
- * in lp_stm32_link_other, which it does while a USB host is there. USART1 cannot tell where bytes
+ * lp_port_link_* are USART1's, unless the program (application or bootloader) has put its links
+ * (links.c: USART1 and USB) in lp_stm32_link_other, which it does while a USB host is there. USART1 cannot tell where bytes
  * were lost (an overrun is counted, and the decoder's CRC finds the damage): it never reports a
  * break. */
 #include "lp_port.h"
@@ -121,7 +121,7 @@ static inline __attribute__((always_inline)) size_t ring_read(uint8_t *buf, size
 
 size_t lp_stm32_usart_read(uint8_t *buf, size_t max) { return ring_read(buf, max); }
 
-/* ---- the port's link (lp_port.h): USART1, or the application's links while it has set them */
+/* ---- the port's link (lp_port.h): USART1, or the links (links.c) while USB is in use */
 
 const lp_stm32_link_ops *lp_stm32_link_other;
 

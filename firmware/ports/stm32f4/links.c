@@ -1,5 +1,6 @@
-/* The application's link (lp_port.h): two links, USART1 (link.c) and USB (the USB core over
- * usb_otg_fs.c), carry the protocol byte stream into the one engine.
+/* The link of both programs (lp_port.h): two links, USART1 (link.c) and USB (the USB core over
+ * usb_otg_fs.c), carry the protocol byte stream into the one engine (the application's core, or
+ * the bootloader's lp_boot; the bootloader's USB core is CDC only).
  *
  * Bytes are read from whichever link has them; replies go to the link the host last sent on, the
  * rule the USB core uses between its own interfaces (lp_usb_link.c): a host talks through one link

@@ -43,7 +43,7 @@ void lp_stm32_micros_init(void);
 void lp_stm32_link_init(void);
 /* USART1's byte stream: the received bytes from the ring (lp_port_link_read's contract), the
  * polled transmit (lp_port_link_write's). lp_port_link_* (link.c) are these, unless the
- * application's links (links.c) are set in lp_stm32_link_other: then they go there. */
+ * links (links.c, both programs) are set in lp_stm32_link_other: then they go there. */
 size_t lp_stm32_usart_read(uint8_t *buf, size_t max);
 size_t lp_stm32_usart_write(const uint8_t *buf, size_t len);
 typedef struct {
@@ -52,7 +52,7 @@ typedef struct {
     bool (*take_break)(void);
     void (*drain)(void); /* before a reset: bounded, until the host has the last reply */
 } lp_stm32_link_ops;
-extern const lp_stm32_link_ops *lp_stm32_link_other; /* NULL: USART1 alone (the bootloader's always) */
+extern const lp_stm32_link_ops *lp_stm32_link_other; /* NULL: USART1 alone (no USB host) */
 /* Received bytes wait in the ring. */
 bool lp_stm32_link_rx_pending(void);
 /* Waits (bounded) until the last queued byte has left the wire, before a reset cuts it off: the
@@ -69,7 +69,8 @@ typedef struct {
 } lp_stm32_link_counters;
 extern volatile lp_stm32_link_counters lp_stm32_link;
 
-/* ---- usb_otg_fs.c (application only): the OTG_FS device driver under the USB core ---- */
+/* ---- usb_otg_fs.c (both programs; the bootloader's core is CDC only): the OTG_FS device driver
+ * under the USB core ---- */
 /* After the clock and the timebase: the core (lp_usb_init) and OTG_FS brought up and connected,
  * when the PLL runs from the crystal (else USB stays off; see usb_otg_fs.c). */
 void lp_stm32_usb_init(void);
@@ -91,7 +92,7 @@ typedef struct {
 } lp_stm32_usb_counters;
 extern volatile lp_stm32_usb_counters lp_stm32_usb;
 
-/* ---- links.c (application only): lp_port_link_* over USART1 and USB ---- */
+/* ---- links.c (both programs): lp_port_link_* over USART1 and USB ---- */
 /* Puts the two links in lp_stm32_link_other while USB is in use (configured, or the link replies
  * go to), takes them out when it is not: usb_otg_fs.c calls it after each poll. */
 void lp_stm32_links_update(void);
