@@ -1072,12 +1072,15 @@ static void stream_zlp(void)
         }
         size_t sizes[] = {128, 100, 64, 63, 126, 1};
         for (size_t t = 0; t < COUNT(sizes); t++) {
+            CHECK(lp_usb_link_tx_done());
             CHECK(lp_usb_link_write(msg, sizes[t]) == sizes[t]);
             size_t total = 0, len;
             int packets = 0, zlps = 0;
             for (int p = 0; p < 20; p++) {
                 uint8_t pkt[64];
+                const bool done = lp_usb_link_tx_done(); /* what a drain before a reset waits for */
                 int r = lp_usb_host_in(s->in, pkt, sizeof pkt, &len);
+                CHECKF(done == (r == 1), "%s %zu: tx_done %d before an IN that gave %d", s->name, sizes[t], done, r);
                 if (r == 1) {
                     break;
                 }
@@ -1149,7 +1152,6 @@ static void hid_framing(void)
     poll_engine(2);
     CHECK(recv_stream(s, stream_buf, sizeof stream_buf) == 0);
 }
-#endif
 
 /* The bootloader on the same link: a bad HID report is a framing error there too (lp_boot.c),
  * and its replies come back on HID. */
@@ -1174,6 +1176,7 @@ static void boot_hid_break(void)
     CHECK(decode(stream_buf, got, r, COUNT(r)) == 2);
     CHECK(r[0].type == LP_TYPE_INFO && r[1].type == LP_TYPE_NAK && r[1].error == LP_ERR_FRAMING);
 }
+#endif
 
 /* A bus reset in the middle of a packet: the rings are emptied, the host enumerates again, sends
  * its flush (SPEC section 1) and is answered. */
