@@ -451,6 +451,29 @@ uint32_t lp_otg_read(lp_native *n, uint32_t offset, uint32_t size)
 
 /* ---- register writes */
 
+/* The write-1 bits DIEPCTLx and DOEPCTLx share (34.16.4): CNAK / SNAK clear and set NAKSTS,
+ * SD0PID / SD1PID set the data toggle (data endpoints only), EPENA enables; the endpoint's ctl
+ * with them applied. */
+static uint32_t ctl_set_clear_bits(lp_otg_ep *e, unsigned x, uint32_t v, uint32_t ctl)
+{
+    if (v & CTL_CNAK) {
+        ctl &= ~CTL_NAKSTS;
+    }
+    if (v & CTL_SNAK) {
+        ctl |= CTL_NAKSTS;
+    }
+    if (x != 0u && (v & CTL_SD0PID)) {
+        e->toggle = 0;
+    }
+    if (x != 0u && (v & CTL_SD1PID)) {
+        e->toggle = 1;
+    }
+    if (v & CTL_EPENA) {
+        ctl |= CTL_EPENA;
+    }
+    return ctl;
+}
+
 static void in_ctl_write(lp_native *n, unsigned x, uint32_t v)
 {
     lp_otg_fs *o = otg(n);
@@ -462,21 +485,9 @@ static void in_ctl_write(lp_native *n, unsigned x, uint32_t v)
         ctl &= ~CTL_TXFNUM;                  /* EP0 uses TxFIFO 0 */
     }
     (void)n;
-    if (v & CTL_CNAK) {
-        ctl &= ~CTL_NAKSTS;
-    }
+    ctl = ctl_set_clear_bits(e, x, v, ctl);
     if (v & CTL_SNAK) {
-        ctl |= CTL_NAKSTS;
         e->intr |= INT_INEPNE; /* the NAK is in effect at once */
-    }
-    if (x != 0u && (v & CTL_SD0PID)) {
-        e->toggle = 0;
-    }
-    if (x != 0u && (v & CTL_SD1PID)) {
-        e->toggle = 1;
-    }
-    if (v & CTL_EPENA) {
-        ctl |= CTL_EPENA;
     }
     if ((v & CTL_EPDIS) && (ctl & CTL_EPENA)) {
         ctl &= ~CTL_EPENA;
@@ -496,21 +507,7 @@ static void out_ctl_write(lp_native *n, unsigned x, uint32_t v)
         ctl = (ctl & ~3u) | (o->in[0].ctl & 3u); /* MPSIZ: DIEPCTL0's */
         ctl |= CTL_USBAEP | (v & CTL_STALL);
     }
-    if (v & CTL_CNAK) {
-        ctl &= ~CTL_NAKSTS;
-    }
-    if (v & CTL_SNAK) {
-        ctl |= CTL_NAKSTS;
-    }
-    if (x != 0u && (v & CTL_SD0PID)) {
-        e->toggle = 0;
-    }
-    if (x != 0u && (v & CTL_SD1PID)) {
-        e->toggle = 1;
-    }
-    if (v & CTL_EPENA) {
-        ctl |= CTL_EPENA;
-    }
+    ctl = ctl_set_clear_bits(e, x, v, ctl);
     if (x != 0u && (v & CTL_EPDIS) && (ctl & CTL_EPENA)) {
         if (!(o->dctl & DCTL_GONSTS)) {
             lp_fault(n, "OTG_FS: an OUT endpoint disabled (DOEPCTLx.EPDIS) outside the global OUT NAK (RM0090 34.17.6)");
