@@ -10,7 +10,8 @@ def configure(sim) -> None:
     """The `latpanel sim` parser's options and handler."""
     sim.description = ("Start the simulated panel for a layout (the real firmware core on a virtual board) "
                        "behind a pseudo-terminal. The pty's path is the first line on stdout; open it like a "
-                       "serial port (e.g. latpanel info --port PATH). Runs until SIGINT or SIGTERM (or "
+                       "serial port (e.g. latpanel info --port PATH); with --usbip the board is a USB device instead and the "
+                       "first line is its usbip:// URL. Runs until SIGINT or SIGTERM (or "
                        "--duration), then writes the requested outputs. With --flash-file the board has a bootloader "
                        "whose logic (erase, write, verify, which image boots) runs on that file. In-process, "
                        "pyserial's URL sim://LAYOUT.json?baud=B&ber=P&drop=P&latency=S&seed=N&flash=PATH does the same.")
@@ -69,9 +70,11 @@ def configure(sim) -> None:
                            "127.0.0.1 and a free port); its URL is the second line on stdout")
     live.add_argument("--open", action="store_true", help="with --view: open the view in the default browser")
     usb = sim.add_argument_group("USB")
-    usb.add_argument("--usbip", nargs="?", const="127.0.0.1:3240", metavar="HOST:PORT",
+    from ..sim.usbip_export import DEFAULT_ADDRESS
+
+    usb.add_argument("--usbip", nargs="?", const=DEFAULT_ADDRESS, metavar="HOST:PORT",
                      help="the board's link is its USB device (the firmware's USB core), served over USB/IP at "
-                          "HOST:PORT (default 127.0.0.1:3240, usbipd's port; port 0: a free one) instead of a pty; "
+                          f"HOST:PORT (default {DEFAULT_ADDRESS}, usbipd's port; port 0: a free one) instead of a pty; "
                           "the first line on stdout is its URL usbip://HOST:PORT/1-1 for --port, and on Linux "
                           "`usbip attach -r HOST -b 1-1` makes it a local USB device. The link model options do "
                           "not apply (the bus has full-speed timing)")
