@@ -10,7 +10,8 @@ from ..errors import UserError
 from .arg_types import layout_file
 from ..outputs import PICTURE, formats_text
 
-EXPORT_FORMATS = {"c": ".h", "csv": ".csv", "kicad-pos": ".pos", "jlcpcb-cpl": ".csv", "svg": ".svg"}  # -o's extension
+EXPORT_FORMATS = {"c": ".h", "csv": ".csv", "kicad-pos": ".pos", "jlcpcb-cpl": ".csv", "svg": ".svg",
+                  "xlights": ".xmodel", "ledmap": ".json"}  # -o's extension
 
 
 def configure(layout) -> None:
@@ -77,7 +78,7 @@ def configure(layout) -> None:
     show.set_defaults(handler=_show)
 
     export = commands.add_parser(
-        "export", help="write a C header, pick-and-place files or a diffuser SVG",
+        "export", help="write a C header, pick-and-place files, a diffuser SVG or a matrix map",
         description="c: C11 header for the firmware. "
                     "kicad-pos: KiCad footprint position file (.pos: Ref Val Package PosX PosY Rot Side) and "
                     "jlcpcb-cpl: JLCPCB placement list (CSV: Designator, Mid X, Mid Y, Layer, Rotation), both for "
@@ -86,7 +87,10 @@ def configure(layout) -> None:
                     "layout's \"led\", which they need; a warning when a package would overhang the module edge. "
                     "csv: every LED of the whole panel (LED1.., panel mm, origin bottom-left), for checking. "
                     "svg: a laser-cut diffuser grid in mm: --style walls (default) is one piece, a hole per cell "
-                    "with walls and an outer frame; --style outlines cuts every cell free.")
+                    "with walls and an outer frame; --style outlines cuts every cell free. "
+                    "xlights: an xLights custom model (.xmodel) and ledmap: a WLED 2D ledmap (ledmap.json), "
+                    "the cells on the coarsest rectangular grid that gives each its own position (row 0 at "
+                    "the top), node k = logical cell k - 1, for mapping the cells by position in those tools.")
     export.add_argument("file", metavar="FILE", type=layout_file,
                         help="a layout file, or the name of a shipped layout")
     export.add_argument("--format", required=True, choices=EXPORT_FORMATS)
@@ -285,6 +289,10 @@ def _export(args) -> int:
         warning = overhang_warning(layout)
         if warning:
             print(f"latpanel: warning: {args.file}: {warning}", file=sys.stderr)
+    elif args.format in ("xlights", "ledmap"):
+        from ..layout.export_matrix import wled_ledmap, xlights_model
+
+        text = xlights_model(layout) if args.format == "xlights" else wled_ledmap(layout)
     else:
         from ..layout.export_svg import svg
 
