@@ -21,3 +21,13 @@ def feed_chunked(decoder, stream: bytes, cuts) -> list:
         got += decoder.feed(stream[a:b])
         assert decoder.pending <= decoder.max_buffer
     return got
+
+
+def mutations(packet: bytes, flips, cut: int, extra: bytes) -> list[bytes]:
+    """A valid packet with bytes overwritten ((offset, value) flips inside it), cut at `cut`, and
+    with `extra` appended: what a fuzz test feeds a parser besides random bytes."""
+    b = bytearray(packet)
+    for at, value in flips:
+        if at < len(b):
+            b[at] = value
+    return [bytes(b), bytes(b[:cut]), bytes(b) + extra]

@@ -17,6 +17,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from bridge_helpers import mutations
 from bridge_helpers import parse_or_drop as drop_only
 from latpanel.bridge import artnet
 from latpanel.bridge.errors import PacketError
@@ -279,13 +280,8 @@ def test_random_bytes_only_packet_errors(datagram):
        st.integers(0, 600), st.binary(max_size=3))
 @SETTINGS
 def test_mutated_packets_only_packet_errors(packet, flips, cut, extra):
-    b = bytearray(packet)
-    for at, value in flips:
-        if at < len(b):
-            b[at] = value
-    parse_or_drop(bytes(b))
-    parse_or_drop(bytes(b[:cut]))
-    parse_or_drop(bytes(b) + extra)
+    for mutated in mutations(packet, flips, cut, extra):
+        parse_or_drop(mutated)
 
 
 @given(st.integers(0, 255), st.integers(0, 255), st.integers(0, 0x7FFF),

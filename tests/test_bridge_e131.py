@@ -15,6 +15,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from bridge_helpers import mutations
 from bridge_helpers import parse_or_drop as drop_only
 from latpanel.bridge import e131
 from latpanel.bridge.errors import PacketError
@@ -331,13 +332,8 @@ def test_random_bytes_behind_a_valid_root_layer(tail):
        st.integers(0, 700), st.binary(max_size=3))
 @SETTINGS
 def test_mutated_packets_only_packet_errors(packet, flips, cut, extra):
-    b = bytearray(packet)
-    for at, value in flips:
-        if at < len(b):
-            b[at] = value
-    parse_or_drop(bytes(b))
-    parse_or_drop(bytes(b[:cut]))
-    parse_or_drop(bytes(b) + extra)
+    for mutated in mutations(packet, flips, cut, extra):
+        parse_or_drop(mutated)
 
 
 @given(st.binary(min_size=16, max_size=16), st.binary(max_size=63).filter(lambda n: b"\0" not in n),

@@ -9,10 +9,7 @@ product string) and from the emulated chip's UID (latpanel.emu.stm32f4.sysmem), 
 firmware's descriptor tables. Nothing is timed: emulated time moves only as the host talks."""
 from __future__ import annotations
 
-import json
 import shutil
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -23,7 +20,7 @@ pytest.importorskip("unicorn")
 if shutil.which("arm-none-eabi-gcc") is None:
     pytest.skip("arm-none-eabi-gcc not installed", allow_module_level=True)
 
-from firmware_build import make_firmware  # noqa: E402
+from test_emu_stm32f4 import image, layout_id  # noqa: E402,F401  (the image fixture, the layout id: one copy)
 
 from latpanel.emu.panel import EmulatedPanel  # noqa: E402
 from latpanel.emu.stm32f4.otg_fs import ACK, NONE  # noqa: E402
@@ -47,16 +44,6 @@ BOARD_STM32F4 = 2
 EP_NOTIFY, EP_CDC_OUT, EP_CDC_IN, EP_HID_OUT, EP_HID_IN = 0x81, 0x02, 0x82, 0x03, 0x83  # lp_usb_config.h
 
 
-@pytest.fixture(scope="module")
-def image() -> Path:
-    out, _ = make_firmware("stm32f4", "hw_layouts/hex256.json")
-    return out / "latpanel-full.bin"
-
-
-def layout_id() -> int:
-    r = subprocess.run([sys.executable, "-m", "latpanel", "layout", "check", str(HEX256), "--json"],
-                       capture_output=True, text=True, check=True)
-    return int(json.loads(r.stdout)["layout_id"], 16)
 
 
 def string(dev, index: int) -> str:
