@@ -38,6 +38,7 @@ KERNEL = "host/latpanel/resample"
 setup(
     cmdclass={"build_py": BuildWithData},
     ext_modules=[Extension("latpanel.resample._kernel",
-                           [f"{KERNEL}/kernel.c", f"{KERNEL}/coverage.c", f"{KERNEL}/kernel_module.c"],
+                           [f"{KERNEL}/kernel.c", f"{KERNEL}/coverage.c", f"{KERNEL}/scene_means.c",
+                            f"{KERNEL}/kernel_module.c"],
                            extra_compile_args=["-std=c11", "-O2"])],
 )

@@ -9,9 +9,13 @@ Figures (best of --repeat):
   cubic B-spline splatted over 16 pixels each, the exact converged image, the measures);
 - paper_all: the whole `latpanel paper all -o TMP` command in its own process, at --size /
   --max-spp / --fig13-size (the defaults are the command's);
-- pattern_build: building `pattern:zoneplate` for a layout by supersampling each cell with the
-  layout's lattice, refined (latpanel.paper.cell_sampling), against what it replaced, measured in
-  the same run: the 2048 x 2048 raster drawn and area-resampled onto the cells (its operator built).
+- pattern_build: building `pattern:zoneplate` and `pattern:checkerboard-perspective` for a layout
+  by supersampling each cell with the layout's lattice, refined (latpanel.paper.cell_sampling: the
+  sample points' geometry, then the C evaluation), cold (no cached sample points) and warm (the
+  sample points from their cache), against what the zone plate's source did before, measured in the
+  same run: the scene drawn as a 2048 x 2048 raster and area-resampled onto the cells, cold (its
+  operator built) and warm (its operator from the operator cache); and the evaluation alone in ns
+  per sample, the C kernel against the numpy reference on the same samples.
 """
 from __future__ import annotations
 
@@ -40,31 +44,76 @@ def plain_numpy(size: int = 512, spp: int = 4, seed: int = 0) -> np.ndarray:
 
 
 def pattern_build(layout_name: str, repeat: int) -> list[dict]:
+    """Each per-cell pattern built cold (the sample points' geometry computed: an empty cache each
+    time) and warm (the sample points read from the cache), against its scene drawn as a 2048^2
+    raster and area-resampled onto the cells, the path `pattern:zoneplate` took before, cold (the
+    area operator built) and warm (the operator read from its cache). The C library is built before
+    anything is timed."""
     from latpanel.layout.load import load_layout
     from latpanel.layout.shipped import resolve
-    from latpanel.resample import Resampler
-    from latpanel.stream import sources
+    from latpanel.paper import cell_sampling
+    from latpanel.paper.samples_cache import SamplesCache
+    from latpanel.resample import Resampler, srgb
+    from latpanel.resample.cache import OperatorCache
 
     layout = load_layout(resolve(layout_name))
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        fresh = iter(range(10 ** 6))
+        warm_samples, warm_ops = SamplesCache(Path(tmp) / "samples"), OperatorCache(Path(tmp) / "operators")
+        for pattern, place, raster in (("zoneplate", cell_sampling.zone_plate_on_panel, _zone_plate_raster),
+                                       ("checkerboard-perspective", cell_sampling.checkerboard_on_panel,
+                                        lambda: _checkerboard_raster(layout))):
+            def new(cache):
+                cell_sampling.scene_cells(place, layout, cache=cache)
 
-    def new():
-        src = sources.open_source("pattern:zoneplate", cells=layout.cells_total, layout=layout)
-        src.read()
+            def old(cache):
+                picture = raster()
+                Resampler(layout, picture.shape[1], picture.shape[0], fit="contain", cache=cache)(picture)
 
-    def old():
-        raster = _raster()
-        Resampler(layout, raster.shape[1], raster.shape[0], fit="contain", cache=None)(raster)
+            new(warm_samples), old(warm_ops)  # builds the C library, fills both caches
+            t_cold = best_of(lambda: new(SamplesCache(Path(tmp) / f"cold{next(fresh)}")), repeat)
+            t_warm = best_of(lambda: new(warm_samples), repeat)
+            t_old_cold = best_of(lambda: old(None), repeat)
+            t_old_warm = best_of(lambda: old(warm_ops), repeat)
+            # the evaluation alone, per sample: the C kernel against the numpy reference
+            samples = cell_sampling.CellSamples(layout, cell_sampling.default_k(layout))
+            scene = place(layout)
+            count = len(samples.samples()[0])
+            t_c = best_of(lambda: samples.native_means(scene), repeat)
+            t_np = best_of(lambda: samples.means(lambda x, y: srgb.decode(scene(x, y))), repeat)
+            out.append(record(f"pattern_{pattern}_evaluation_{layout_name}", t_c / count * 1e9, "ns/sample",
+                              f"numpy (CellSamples.means) over the same {count} samples, same run",
+                              t_np / count * 1e9, t_np / t_c))
+            what = f"the {pattern} as a raster of 2048 pixels along the shorter side, area-resampled onto the cells"
+            out += [record(f"pattern_{pattern}_build_cold_{layout_name}", t_cold * 1000, "ms",
+                           f"{what} (operator built), same run", t_old_cold * 1000, t_old_cold / t_cold),
+                    record(f"pattern_{pattern}_build_warm_{layout_name}", t_warm * 1000, "ms",
+                           f"{what} (operator from its cache), same run", t_old_warm * 1000, t_old_warm / t_warm)]
+    return out
 
-    t_new, t_old = best_of(new, repeat), best_of(old, repeat)
-    return [record(f"pattern_zoneplate_build_{layout_name}", t_new * 1000, "ms",
-                   "the 2048^2 raster drawn and area-resampled onto the cells (operator built), same run",
-                   t_old * 1000, t_old / t_new)]
 
-
-def _raster() -> np.ndarray:
+def _zone_plate_raster() -> np.ndarray:
     """The 2048 x 2048 zone plate `pattern:zoneplate` used to be drawn as (rings' centre bottom-left)."""
     t = (np.arange(2048, dtype=np.float64) + 0.5) / 2048
     z = 0.5 * (1.0 + np.sin(1600.0 * (t[None, :] ** 2 + t[::-1, None] ** 2)))
+    return np.repeat(np.round(z * 255).astype(np.uint8)[:, :, None], 3, axis=2)
+
+
+def _checkerboard_raster(layout) -> np.ndarray:
+    """The checkerboard of cell_sampling.checkerboard_on_panel drawn the same way: one point at each
+    pixel's centre of a picture with the panel's aspect and 2048 pixels along its shorter side, the
+    resolution default_k matches (4096 x 2048 on a 2:1 panel)."""
+    from latpanel.paper import scenes
+
+    pw, ph = layout.panel_mm
+    w = h = 2048
+    if pw > ph:
+        w = round(2048 * pw / ph)
+    else:
+        h = round(2048 * ph / pw)
+    f = scenes.checkerboard(w, h)
+    z = f((np.arange(w) + 0.5)[None, :], (np.arange(h) + 0.5)[:, None])
     return np.repeat(np.round(z * 255).astype(np.uint8)[:, :, None], 3, axis=2)
 
 

@@ -110,6 +110,14 @@ def main() -> int:
                          "--frames", "1", "--keep", "--json"], cwd=work, env=env).stdout
             if json.loads(shown)["frames_shown"] != 1:
                 raise Failed(f"the stream to sim://quad1024 did not show its frame:\n{shown}")
+            # the per-cell pattern: the scene kernel compiled into the wheel, its sample points cached
+            shown = run("latpanel stream pattern:checkerboard-perspective --port sim://quad1024",
+                        [latpanel, "stream", "pattern:checkerboard-perspective", "--port", "sim://quad1024",
+                         "--layout", "quad1024", "--frames", "1", "--keep", "--json"], cwd=work, env=env).stdout
+            if json.loads(shown)["frames_shown"] != 1:
+                raise Failed(f"pattern:checkerboard-perspective did not show its frame:\n{shown}")
+            if not list((cache / "cell_samples").glob("*.npz")):
+                raise Failed(f"pattern:checkerboard-perspective left no sample points in {cache / 'cell_samples'}")
 
             paper = tmp / "paper"
             done = run("latpanel paper fig9 fig13 at a small size, Fig. 13's pictures from the package",

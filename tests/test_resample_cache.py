@@ -11,6 +11,7 @@ import cv2
 import numpy as np
 import pytest
 
+from latpanel import npz_cache
 from latpanel.layout import load_layout
 from latpanel.resample import Resampler
 from latpanel.resample import cache as cache_mod
@@ -130,7 +131,7 @@ def test_a_failed_write_leaves_no_file_and_only_warns(tmp_path, monkeypatch, cap
     def refuse(src, dst):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(cache_mod.os, "replace", refuse)
+    monkeypatch.setattr(npz_cache.os, "replace", refuse)
     img = image()
     r = Resampler(LAYOUT, W, H, cache=c)
     Resampler(LAYOUT, W, H, fit="cover", cache=c)
@@ -208,7 +209,7 @@ def test_temporary_files_of_dead_writers_are_removed(tmp_path):
     old, fresh = tmp_path / ".x.1.2.tmp", tmp_path / ".y.3.4.tmp"
     old.write_bytes(b"half")
     fresh.write_bytes(b"being written")
-    os.utime(old, (time.time() - 2 * cache_mod.STALE_TEMP_S,) * 2)
+    os.utime(old, (time.time() - 2 * npz_cache.STALE_TEMP_S,) * 2)
     c.trim()
     assert not old.exists() and fresh.exists()
 

@@ -40,8 +40,10 @@ centroid (the set is not symmetric), and the error falls more slowly with k (a b
 spacing wide along the edge is not matched).
 
 The offsets and the edge cells' samples are built once per (layout, k) (CellSamples, like a mapper
-table); a frame is then one scene evaluation per sample (a boundary sample once per cell it is in),
-numpy-vectorised over all cells at once, in chunks of CHUNK_SAMPLES samples to bound memory.
+table) and kept on disk (samples_cache.py); a pattern is then one scene evaluation per sample (a
+boundary sample once per cell it is in): by the C kernel resample/scene_means.c for the two scenes
+below (PanelScene, native_means), or by numpy for any vectorised function (means, the reference),
+over all cells at once in chunks of CHUNK_SAMPLES samples to bound memory.
 """
 from __future__ import annotations
 
@@ -135,16 +137,49 @@ class CellSamples:
     Positions are integer numerators over `den` in lattice units. `offsets` (m, 2) with `shares`
     (m,): Q and each point's share (1 but on a cell's boundary), the same for every regular cell
     (a cell whose samples are exactly its own, all in the panel, with the shares of Q; m = k² when
-    no sample lies on a boundary); `centres` (cells, 2): the LEDs; `regular` (cells,) bool; the
-    other cells' samples are `edge_samples` (M, 2) with `edge_shares`, those of cell
-    edge_cells[j] at edge_start[j]:edge_start[j + 1]. `delta` is δ times den.
+    no sample lies on a boundary); `centres` (cells, 2): the LEDs; `regular` (cells,) bool. The
+    other cells, `edge_cells`, have their own samples where `edge_mask` (edge cells, m) is set,
+    with the shares of Q, and the samples listed one by one in `foreign` (F, 2) with
+    `foreign_shares` and `foreign_cells` (those of missing LEDs, given to the nearest LEDs there
+    are). `delta` is δ times den.
+
+    CellSamples(layout, k) builds them (about 50 to 150 ms for the shipped layouts); `stored`, the
+    arrays() of an earlier build (samples_cache.py), skips that.
     """
 
-    def __init__(self, layout, k: int) -> None:
+    STORED = ("den", "panel", "delta", "offsets", "shares", "centres", "regular", "edge_cells",
+              "edge_mask", "foreign", "foreign_shares", "foreign_cells")
+
+    def __init__(self, layout, k: int, stored: dict | None = None) -> None:
         k = int(k)
         if k < 1:
             raise ValueError(f"k = {k}: the refinement must be at least 1")
         self.layout, self.k = layout, k
+        if stored is None:
+            self._build(layout, k)
+        else:
+            self.den = int(stored["den"])
+            self.panel = tuple(int(v) for v in stored["panel"])
+            self.delta = tuple(int(v) for v in stored["delta"])
+            for name in self.STORED[3:]:
+                setattr(self, name, stored[name])
+        # --- floats in mm for the evaluations
+        w, h = layout.size_mm
+        n, den = layout.cells, self.den
+        self._mm = np.array([w / (n * den), h / (n * den)])
+        self.offsets_mm = self.offsets * self._mm
+        self.centres_mm = self.centres * self._mm
+        self.foreign_mm = self.foreign * self._mm
+        self._native = None  # the arrays in the C kernel's types, made on first use
+
+    def arrays(self) -> dict:
+        """What CellSamples(layout, k, stored) needs, as numpy arrays (to be stored)."""
+        out = {name: getattr(self, name) for name in self.STORED[3:]}
+        out.update(den=np.array(self.den, np.int64), panel=np.array(self.panel, np.int64),
+                   delta=np.array(self.delta, np.int64))
+        return out
+
+    def _build(self, layout, k: int) -> None:
         lat = layout.lattice
         aspect, basis, r2 = lat.aspect, lat.basis, lat.covering_radius2
         n = layout.cells
@@ -163,67 +198,65 @@ class CellSamples:
         a, b = (g.ravel() for g in np.meshgrid(np.arange(k), np.arange(k), indexing="ij"))
         b1, b2 = np.array(basis[0], np.int64), np.array(basis[1], np.int64)
         u2 = 2 * (a[:, None] * b1 + b[:, None] * b2)
+        translates = ((0, 0), tuple(b1 + b2), tuple(b1), tuple(b2))
+        # with an even k, δ = 0 puts the midpoints b/2 of the Voronoi-relevant vectors on the
+        # boundary: try it last (the choice stays the first of the order above that has none)
+        order = (1, 2, 3, 0) if k % 2 == 0 else (0, 1, 2, 3)
         best = None
-        for t in ((0, 0), tuple(b1 + b2), tuple(b1), tuple(b2)):
-            q, share = _closed_cell(u2 + np.array(t, np.int64), basis, aspect, r2, scale)
-            if best is None or len(q) < len(best[1]):
-                best = (t, q, share)
+        for i in order:
+            q, share = _closed_cell(u2 + np.array(translates[i], np.int64), basis, aspect, r2, scale)
             if len(q) == k * k:
+                best = (i, q, share)
                 break
-        t, q, share = best
+            if best is None or (len(q), i) < (len(best[1]), best[0]):
+                best = (i, q, share)
+        i, q, share = best
+        t = translates[i]
         self.delta = tuple(int(v) * d for v in t)
         self.offsets, self.shares = q * d, share  # offsets: lattice units over den
         self.centres = np.array(nums, np.int64) * scale
         cells = len(self.centres)
 
         # --- the cells near the panel's edge
-        cut, foreign, home, fshare = self._near_edge(layout, scale)
-        to, pos, split = self._nearest_leds(layout, foreign, home)
-        moved = self._led_index(layout, pos, d, scale)
+        cut, groups = self._near_edge(layout, scale)
+        f_pos, f_share, led = self._nearest_leds(layout, groups)
+        moved = self._led_index(layout, led, d, scale)
         irregular = np.zeros(cells, bool)
         irregular[cut] = True
         irregular[moved] = True
         self.regular = ~irregular
-        # their own samples inside the panel with the shares of Q, and the shares of the samples
-        # whose nearest lattice point is missing, passed on to their nearest LEDs that exist
+        # their own samples inside the panel with the shares of Q (a mask over Q per edge cell), and
+        # the shares of the samples whose nearest lattice point is missing, passed on to their
+        # nearest LEDs that exist (listed one by one)
         irr = np.flatnonzero(irregular)
-        own = self.centres[irr, None, :] + self.offsets[None]
-        ok = self._inside(own)
-        cell_of = np.concatenate([np.broadcast_to(irr[:, None], ok.shape)[ok], moved])
-        samples = np.concatenate([own[ok], foreign[to]])
-        shares = np.concatenate([np.broadcast_to(self.shares, ok.shape)[ok], fshare[to] / split])
+        self.edge_cells = irr
+        self.edge_mask = self._inside(self.centres[irr, None, :] + self.offsets[None])
+        f_cell = moved
         # a cell with no sample at all (possible only for a tiny k and a cell cut thin by the
         # edge) is sampled at its LED, so that it still shows the scene there
-        empty = irr[np.bincount(cell_of, minlength=cells)[irr] == 0]
-        cell_of = np.concatenate([cell_of, empty])
-        samples = np.concatenate([samples, self.centres[empty]])
-        shares = np.concatenate([shares, np.ones(len(empty))])
-        order = np.argsort(cell_of, kind="stable")
-        self.edge_samples, self.edge_shares = samples[order], shares[order]
-        self.edge_cells = irr
-        self.edge_start = np.concatenate([[0], np.cumsum(np.bincount(cell_of, minlength=cells)[irr])])
-
-        # --- floats in mm for the evaluations
-        w, h = layout.size_mm
-        self._mm = np.array([w / (n * den), h / (n * den)])
-        self.offsets_mm = self.offsets * self._mm
-        self.centres_mm = self.centres * self._mm
-        self.edge_samples_mm = self.edge_samples * self._mm
+        count = np.zeros(cells, np.int64)
+        count[irr] = self.edge_mask.sum(axis=1)
+        count += np.bincount(f_cell, minlength=cells)
+        empty = irr[count[irr] == 0]
+        self.foreign_cells = np.concatenate([f_cell, empty])
+        self.foreign = np.concatenate([f_pos, self.centres[empty]])
+        self.foreign_shares = np.concatenate([f_share, np.ones(len(empty))])
 
     def _inside(self, p: np.ndarray) -> np.ndarray:
         X, Y = self.panel
         return (p[..., 0] >= 0) & (p[..., 0] < X) & (p[..., 1] >= 0) & (p[..., 1] < Y)
 
     def _near_edge(self, layout, scale: int):
-        """(cut, foreign, home, share): the LEDs with a sample outside the panel, and the samples
-        inside the panel of the lattice points off it (foreign), with that point (home) and the
-        sample's share in its cell."""
-        lo, hi = self.offsets.min(axis=0), self.offsets.max(axis=0)
+        """(cut, groups): the LEDs with a sample outside the panel, and for each lattice point p'
+        off the panel whose samples reach into it, (p', those samples, their shares in its cell)."""
+        q, shares = self.offsets, self.shares
+        lo, hi = q.min(axis=0), q.max(axis=0)
         X, Y = self.panel
         c = self.centres
-        near = np.flatnonzero((c[:, 0] + lo[0] < 0) | (c[:, 0] + hi[0] >= X) |
-                              (c[:, 1] + lo[1] < 0) | (c[:, 1] + hi[1] >= Y))
-        cut = near[~self._inside(c[near, None, :] + self.offsets[None]).all(axis=1)]
+        # the panel is a rectangle and Q's extremes along each axis are samples, so a cell has a
+        # sample outside exactly when its centre plus one of them is outside
+        cut = np.flatnonzero((c[:, 0] + lo[0] < 0) | (c[:, 0] + hi[0] >= X) |
+                             (c[:, 1] + lo[1] < 0) | (c[:, 1] + hi[1] >= Y))
         # the lattice points on the modules around the panel whose samples reach into it
         n, (cols, rows) = layout.cells, layout.grid
         lat = layout.lattice
@@ -231,21 +264,27 @@ class CellSamples:
         side = n * self.den
         mx = -(-int(max(-lo[0], hi[0])) // side)
         my = -(-int(max(-lo[1], hi[1])) // side)
-        foreign, home, share = [np.empty((0, 2), np.int64)], [np.empty((0, 2), np.int64)], [np.empty(0)]
-        per = max(1, CHUNK_SAMPLES // len(self.offsets))  # bounds the (points, k^2) arrays
+        # Q sorted along each axis: a point off the panel on one side has its samples inside among
+        # the offsets beyond one bound on that axis, a slice; only that slice is tested
+        by_x, by_y = np.argsort(q[:, 0], kind="stable"), np.argsort(q[:, 1], kind="stable")
+        qx, qy = q[by_x, 0], q[by_y, 1]
+        groups = []
         for cc in range(-mx, cols + mx):
             for rr in range(-my, rows + my):
                 if 0 <= cc < cols and 0 <= rr < rows:
                     continue
                 g = local + np.array([cc * side, rr * side])
                 g = g[(g[:, 0] + hi[0] >= 0) & (g[:, 0] + lo[0] < X) & (g[:, 1] + hi[1] >= 0) & (g[:, 1] + lo[1] < Y)]
-                for s in range(0, len(g), per):
-                    p = g[s:s + per, None, :] + self.offsets[None]
+                for gx, gy in g.tolist():
+                    if gx < 0 or gx >= X:  # 0 <= gx + o < X
+                        sel = by_x[np.searchsorted(qx, -gx, "left"):np.searchsorted(qx, X - gx, "left")]
+                    else:  # then gy < 0 or gy >= Y
+                        sel = by_y[np.searchsorted(qy, -gy, "left"):np.searchsorted(qy, Y - gy, "left")]
+                    p = q[sel] + np.array([gx, gy])
                     ok = self._inside(p)
-                    foreign.append(p[ok])
-                    home.append(np.broadcast_to(g[s:s + per, None, :], p.shape)[ok])
-                    share.append(np.broadcast_to(self.shares, ok.shape)[ok])
-        return cut, np.concatenate(foreign), np.concatenate(home), np.concatenate(share)
+                    if ok.any():
+                        groups.append(((gx, gy), p[ok], shares[sel[ok]]))
+        return cut, groups
 
     def _led_index(self, layout, pos: np.ndarray, d: int, scale: int) -> np.ndarray:
         """Logical index of the LED at each position (numerators over den, on the panel)."""
@@ -264,45 +303,49 @@ class CellSamples:
             place[c, r] = m
         return place[col, row] * n + i
 
-    def _nearest_leds(self, layout, foreign: np.ndarray, home: np.ndarray):
-        """(row, position, split): every existing LED nearest to foreign[row], and how many there
-        are for that sample (a sample as near to several splits its share between them). home:
-        each sample's nearest lattice point p' (off the panel)."""
-        out = ([np.empty(0, np.int64)], [np.empty((0, 2), np.int64)], [np.empty(0, np.int64)])
-        per = CHUNK_SAMPLES // 64  # 64: about the candidates each sample is compared with
-        for s in range(0, len(foreign), per):
-            row, pos, split = self._nearest_chunk(layout, foreign[s:s + per], home[s:s + per])
-            for acc, v in zip(out, (row + s, pos, split)):
-                acc.append(v)
-        return tuple(np.concatenate(acc) for acc in out)
-
-    def _nearest_chunk(self, layout, foreign: np.ndarray, home: np.ndarray):
+    def _nearest_leds(self, layout, groups):
+        """(position, share, cell position): for every sample of every group (p', samples,
+        shares), each existing LED nearest to it; a sample as near to several splits its share
+        between them."""
         lat = layout.lattice
         aspect, (b1, b2), r2 = lat.aspect, lat.basis, lat.covering_radius2
         den = self.den
-        bound = 8 * math.ceil(r2)
-        while True:
-            # the LEDs p' + v for every lattice vector v with |v|^2 <= bound
-            m1 = isqrt(2 * bound // aspect.q(b1)) + 1
-            m2 = isqrt(2 * bound // aspect.q(b2)) + 1
-            vs = [(i * b1[0] + j * b2[0], i * b1[1] + j * b2[1])
-                  for i in range(-m1, m1 + 1) for j in range(-m2, m2 + 1)]
-            # the distances compared are within (sqrt(bound) + r)^2 <= 2 (bound + r^2)
-            if 2 * (bound + r2) * den * den >= _INT64_SAFE:
-                raise ValueError(f"the cells of {layout.name} reach too far for exact int64 geometry")
-            vs = np.array([v for v in vs if aspect.q(v) <= bound], np.int64) * den
-            cand = home[:, None, :] + vs[None]
-            dist = _weighted(aspect, foreign[:, None, 0] - cand[..., 0], foreign[:, None, 1] - cand[..., 1])
-            dist = np.where(self._inside(cand), dist, np.iinfo(np.int64).max)
-            best = dist.min(axis=1)
-            # an LED nearer than the one found (distance e) would be within e + r of p', and
-            # (e + r)^2 <= 2 (e^2 + r^2): when that is within the bound, every such LED was tried
-            top = int(best.max()) if len(best) else 0
-            if top < np.iinfo(np.int64).max and 2 * (Fraction(top, den * den) + r2) <= bound:
-                hit = dist == best[:, None]
-                row, col = np.nonzero(hit)
-                return row, cand[row, col], hit.sum(axis=1)[row]
-            bound *= 4
+        vectors = {}  # bound -> the lattice vectors v with |v|^2 <= bound, times den
+
+        def within(bound):
+            if bound not in vectors:
+                m1 = isqrt(2 * bound // aspect.q(b1)) + 1
+                m2 = isqrt(2 * bound // aspect.q(b2)) + 1
+                vs = [(i * b1[0] + j * b2[0], i * b1[1] + j * b2[1])
+                      for i in range(-m1, m1 + 1) for j in range(-m2, m2 + 1)]
+                # the distances compared are within (sqrt(bound) + r)^2 <= 2 (bound + r^2)
+                if 2 * (bound + r2) * den * den >= _INT64_SAFE:
+                    raise ValueError(f"the cells of {layout.name} reach too far for exact int64 geometry")
+                vectors[bound] = np.array([v for v in vs if aspect.q(v) <= bound], np.int64).reshape(-1, 2) * den
+            return vectors[bound]
+
+        out_pos, out_share, out_led = [np.empty((0, 2), np.int64)], [np.empty(0)], [np.empty((0, 2), np.int64)]
+        for home, pts, shares in groups:
+            bound = 8 * math.ceil(r2)
+            while True:
+                # the LEDs p' + v there are, for every lattice vector v with |v|^2 <= bound
+                cand = np.array(home, np.int64) + within(bound)
+                cand = cand[self._inside(cand)]
+                if len(cand):
+                    dist = _weighted(aspect, pts[:, None, 0] - cand[None, :, 0], pts[:, None, 1] - cand[None, :, 1])
+                    best = dist.min(axis=1)
+                    # an LED nearer than the one found (distance e) would be within e + r of p',
+                    # and (e + r)^2 <= 2 (e^2 + r^2): when that is within the bound, every such
+                    # LED was tried
+                    if 2 * (Fraction(int(best.max()), den * den) + r2) <= bound:
+                        break
+                bound *= 4
+            hit = dist == best[:, None]
+            row, col = np.nonzero(hit)
+            out_pos.append(pts[row])
+            out_share.append(shares[row] / hit.sum(axis=1)[row])
+            out_led.append(cand[col])
+        return tuple(np.concatenate(v) for v in (out_pos, out_share, out_led))
 
     # --- read-outs
 
@@ -311,7 +354,8 @@ class CellSamples:
         """(cells,) each cell's total share: k² for a regular cell, about k² times its area over
         a regular cell's for the others."""
         out = np.full(len(self.centres), self.shares.sum())
-        out[self.edge_cells] = np.add.reduceat(self.edge_shares, self.edge_start[:-1])
+        out[self.edge_cells] = self.edge_mask.astype(np.float64) @ self.shares
+        np.add.at(out, self.foreign_cells, self.foreign_shares)
         return out
 
     def samples(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -320,31 +364,56 @@ class CellSamples:
         reg = np.flatnonzero(self.regular)
         pts = (self.centres[reg, None, :] + self.offsets[None]).reshape(-1, 2)
         cell = np.repeat(reg, len(self.offsets))
-        edge_cell = np.repeat(self.edge_cells, np.diff(self.edge_start))
-        return (np.concatenate([cell, edge_cell]), np.concatenate([pts, self.edge_samples]),
-                np.concatenate([np.tile(self.shares, len(reg)), self.edge_shares]))
+        own = self.centres[self.edge_cells, None, :] + self.offsets[None]
+        own_cell = np.broadcast_to(self.edge_cells[:, None], self.edge_mask.shape)[self.edge_mask]
+        own_share = np.broadcast_to(self.shares, self.edge_mask.shape)[self.edge_mask]
+        return (np.concatenate([cell, own_cell, self.foreign_cells]),
+                np.concatenate([pts, own[self.edge_mask], self.foreign]),
+                np.concatenate([np.tile(self.shares, len(reg)), own_share, self.foreign_shares]))
 
     def means(self, f) -> np.ndarray:
         """(cells,) float64: the share-weighted mean of f(x_mm, y_mm) over each cell's samples,
         panel mm (origin bottom-left, y up); f is vectorised and called on arrays of at most about
-        CHUNK_SAMPLES points."""
-        out = np.empty(len(self.centres))
-        reg = np.flatnonzero(self.regular)
+        CHUNK_SAMPLES points. The numpy reference of native_means."""
+        cells = len(self.centres)
+        total, weight = np.zeros(cells), np.zeros(cells)
         ox, oy = self.offsets_mm[:, 0], self.offsets_mm[:, 1]
-        weights = self.shares / self.shares.sum()
         per = max(1, CHUNK_SAMPLES // len(ox))
-        for s in range(0, len(reg), per):
-            sel = reg[s:s + per]
-            x = self.centres_mm[sel, 0, None] + ox[None, :]
-            y = self.centres_mm[sel, 1, None] + oy[None, :]
-            out[sel] = _evaluate(f, x, y) @ weights
-        if len(self.edge_cells):
-            v = np.concatenate([_evaluate(f, *self.edge_samples_mm[s:s + CHUNK_SAMPLES].T)
-                                for s in range(0, len(self.edge_samples_mm), CHUNK_SAMPLES)])
-            starts = self.edge_start[:-1]
-            out[self.edge_cells] = (np.add.reduceat(v * self.edge_shares, starts)
-                                    / np.add.reduceat(self.edge_shares, starts))
-        return out
+        # regular cells, then the edge cells' own samples (masked)
+        for sel, mask in ((np.flatnonzero(self.regular), None), (self.edge_cells, self.edge_mask)):
+            for s in range(0, len(sel), per):
+                part = sel[s:s + per]
+                x = self.centres_mm[part, 0, None] + ox[None, :]
+                y = self.centres_mm[part, 1, None] + oy[None, :]
+                w = np.broadcast_to(self.shares, x.shape) if mask is None else mask[s:s + per] * self.shares
+                total[part] += (_evaluate(f, x, y) * w).sum(axis=1)
+                weight[part] += w.sum(axis=1)
+        for s in range(0, len(self.foreign), CHUNK_SAMPLES):
+            xy, w = self.foreign_mm[s:s + CHUNK_SAMPLES], self.foreign_shares[s:s + CHUNK_SAMPLES]
+            np.add.at(total, self.foreign_cells[s:s + CHUNK_SAMPLES], _evaluate(f, xy[:, 0], xy[:, 1]) * w)
+            np.add.at(weight, self.foreign_cells[s:s + CHUNK_SAMPLES], w)
+        return total / weight
+
+    def native_means(self, scene: "PanelScene") -> np.ndarray:
+        """(cells,) float64: the share-weighted mean of the scene's linear light over each cell's
+        samples, computed by the C kernel (resample/scene_means.c) over the same samples as
+        means(lambda x, y: srgb.decode(scene(x, y)))."""
+        from ..resample import native
+
+        cells = len(self.centres)
+        total, weight = np.zeros(cells), np.zeros(cells)
+        if self._native is None:
+            self._native = (np.ascontiguousarray(self.centres_mm, np.float64),
+                            np.ascontiguousarray(np.flatnonzero(self.regular), np.int32),
+                            np.ascontiguousarray(self.offsets_mm, np.float64),
+                            np.ascontiguousarray(self.shares, np.float64),
+                            np.ascontiguousarray(self.edge_cells, np.int32),
+                            np.ascontiguousarray(self.edge_mask, np.uint8),
+                            np.ascontiguousarray(self.foreign_mm, np.float64),
+                            np.ascontiguousarray(self.foreign_shares, np.float64),
+                            np.ascontiguousarray(self.foreign_cells, np.int32))
+        native.scene_means(scene.kind, scene.param, scene.lut, *self._native, total, weight)
+        return total / weight
 
 
 def _evaluate(f, x, y) -> np.ndarray:
@@ -354,7 +423,32 @@ def _evaluate(f, x, y) -> np.ndarray:
 
 # --- the scenes on a panel: functions of panel mm (origin bottom-left, y up) -> scene value
 
-def zone_plate_on_panel(layout):
+class PanelScene:
+    """A scene on a panel: called as f(x_mm, y_mm) -> sRGB-coded grey in [0, 1] (numpy, the
+    reference), and described to the C kernel by (kind, param, lut), which gives its linear light."""
+
+    def __init__(self, f, kind: int, param, lut=None) -> None:
+        self._f = f
+        self.kind = kind
+        self.param = np.ascontiguousarray(param, np.float64)
+        self.lut = None if lut is None else np.ascontiguousarray(lut, np.float64)
+
+    def __call__(self, x, y):
+        return self._f(x, y)
+
+
+ZONE_PLATE, CHECKERBOARD = 0, 1  # scene_means.c: LR_ZONE_PLATE, LR_CHECKERBOARD
+LUT_N = 4096  # scene_means.c: LR_LUT_N
+
+
+def _zone_plate_lut() -> np.ndarray:
+    """decode(Z2) against the phase 1600 (u^2 + v^2) over one period, LUT_N + 1 points: read with
+    linear interpolation its error is below max|g''| (2 pi / LUT_N)^2 / 8, about 1e-6."""
+    phase = np.arange(LUT_N + 1) * (2.0 * math.pi / LUT_N)
+    return srgb.decode(0.5 * (1.0 + np.sin(phase)))
+
+
+def zone_plate_on_panel(layout) -> PanelScene:
     """The paper's Z2 where `latpanel stream pattern:zoneplate` always showed it: its unit square is
     the square picture the resampler fitted into the panel (fit contain: the centred square of the
     shorter side, the panel itself when square), the centre of the rings at its bottom-left corner,
@@ -368,14 +462,15 @@ def zone_plate_on_panel(layout):
 
     def f(x, y):
         u = m[0, 0] * x + m[0, 1] * y + m[0, 2]
-        v = m[1, 0] * x + m[1, 1] * y + m[1, 2]
-        inside = (u >= 0) & (u < 1) & (v >= 0) & (v < 1)
-        return np.where(inside, z2(u, 1.0 - v), 0.0)
+        w = 1.0 - (m[1, 0] * x + m[1, 1] * y + m[1, 2])  # y up, as the panel's: [0, 1) is half-open alike
+        inside = (u >= 0) & (u < 1) & (w >= 0) & (w < 1)
+        return np.where(inside, z2(u, w), 0.0)
 
-    return f
+    param = [m[0, 0], m[0, 1], m[0, 2], m[1, 0], m[1, 1], m[1, 2], LUT_N / (2.0 * math.pi)]
+    return PanelScene(f, ZONE_PLATE, param, _zone_plate_lut())
 
 
-def checkerboard_on_panel(layout, camera: scenes.Camera = scenes.Camera()):
+def checkerboard_on_panel(layout, camera: scenes.Camera = scenes.Camera()) -> PanelScene:
     """The paper's checkerboard in perspective (Fig. 8) with the panel as the screen: 1 mm = 1
     screen pixel, the screen's top-left at the panel's top-left (screen y = panel height - y), so
     the sky is at the top. The camera model is invariant under scaling the screen and its
@@ -387,20 +482,29 @@ def checkerboard_on_panel(layout, camera: scenes.Camera = scenes.Camera()):
     def f(x, y):
         return g(x, ph - np.asarray(y, dtype=np.float64))
 
-    return f
+    gx, gy, g0 = camera._ray_affine(pw, ph)
+    light, dark, sky = srgb.decode(np.array([scenes.LIGHT, scenes.DARK, scenes.SKY]))
+    param = [*gx, *gy, *g0, camera.height, camera.x, camera.z, ph, light, dark, sky]
+    return PanelScene(f, CHECKERBOARD, param)
 
 
-def box_filtered(samples: CellSamples, scene) -> np.ndarray:
+def box_filtered(samples: CellSamples, scene, native: bool = True) -> np.ndarray:
     """(cells,) uint8: each cell's sRGB code of the linear-light mean of scene (panel mm -> [0, 1])
     over its samples. The scene's values are read as sRGB-encoded grey, as the 8-bit codes of a
-    pattern picture are, and averaged in linear light like the resampler's area average."""
+    pattern picture are, and averaged in linear light like the resampler's area average. A
+    PanelScene goes through the C kernel unless native is False (then numpy, the reference)."""
+    if native and isinstance(scene, PanelScene):
+        return srgb.encode8(samples.native_means(scene))
     return srgb.encode8(samples.means(lambda x, y: srgb.decode(scene(x, y))))
 
 
-def scene_cells(place, layout, k: int | None = None) -> np.ndarray:
+def scene_cells(place, layout, k: int | None = None, cache=True) -> np.ndarray:
     """(cells, 3) uint8 grey in logical order: the scene place(layout) (zone_plate_on_panel,
     checkerboard_on_panel) box-filtered over every cell of layout with the refinement k
-    (default_k(layout) when None)."""
-    samples = CellSamples(layout, default_k(layout) if k is None else k)
+    (default_k(layout) when None); the sample points come from `cache` (samples_cache.cell_samples:
+    True for the user's cache) when it has them."""
+    from .samples_cache import cell_samples
+
+    samples = cell_samples(layout, default_k(layout) if k is None else k, cache)
     grey = box_filtered(samples, place(layout))
     return np.repeat(grey[:, None], 3, axis=1)

@@ -125,5 +125,5 @@ void lr_apply_gamma(const uint8_t *img,
 
 int lr_abi_version(void)
 {
-    return 2; /* 2: lr_coverage (coverage.c) */
+    return 3; /* 2: lr_coverage (coverage.c); 3: lr_scene_cells, lr_scene_points (scene_means.c) */
 }

@@ -1,4 +1,5 @@
-"""The C resampling library (kernel.c, coverage.c) through ctypes: found or built, loaded once.
+"""The C resampling library (kernel.c, coverage.c, scene_means.c) through ctypes: found or built,
+loaded once.
 
 An installed package carries it compiled, as the extension module latpanel.resample._kernel
 (setup.py); a checkout builds it from its sources into the user cache on first use (latpanel.cbuild,
@@ -25,8 +26,8 @@ from ..resources import installed
 from . import srgb
 
 HERE = Path(__file__).resolve().parent
-SOURCES = (HERE / "kernel.c", HERE / "coverage.c")
-ABI_VERSION = 2
+SOURCES = (HERE / "kernel.c", HERE / "coverage.c", HERE / "scene_means.c")
+ABI_VERSION = 3
 MAX_POLYGON_VERTICES = 56  # coverage.c: MAX_VERTS - 8
 ENC_BINS = 4096
 
@@ -67,6 +68,10 @@ def library() -> ctypes.CDLL:
             lib.lr_coverage.restype = i64
             lib.lr_coverage.argtypes = [p, p, i64, i64, ctypes.c_int32, ctypes.c_int32,
                                         p, p, p, i64, p, p, p, p, i64, p]
+            lib.lr_scene_cells.restype = None
+            lib.lr_scene_cells.argtypes = [ctypes.c_int32, p, p, p, p, i64, p, p, i64, p, p, p]
+            lib.lr_scene_points.restype = None
+            lib.lr_scene_points.argtypes = [ctypes.c_int32, p, p, p, p, p, i64, p, p]
             _lib = lib
         return _lib
 
@@ -84,8 +89,26 @@ def _encode_tables():
 _GUESS, _BOUND = _encode_tables()
 
 
-def _ptr(a: np.ndarray) -> int:
-    return a.ctypes.data
+def _ptr(a: np.ndarray | None) -> int | None:
+    return None if a is None else a.ctypes.data
+
+
+def scene_means(kind: int, param, lut, centres, regular, offsets, shares, edge_cells, edge_mask,
+                foreign, foreign_shares, foreign_cells, total, weight) -> None:
+    """Accumulate an analytic scene's share-weighted linear light into total and its shares into
+    weight (both (cells,) float64, C-contiguous) over the samples of paper.cell_sampling.CellSamples:
+    the regular cells at centre + offsets, the edge cells' offsets where edge_mask is set, and the
+    foreign samples one by one. The arrays must be C-contiguous in the types CellSamples.native_means
+    gives (float64 positions and shares, int32 cell indices, uint8 mask)."""
+    lib = library()
+    m = len(offsets)
+    for cells, mask in ((regular, None), (edge_cells, edge_mask)):
+        if len(cells):
+            lib.lr_scene_cells(kind, _ptr(param), _ptr(lut), _ptr(centres), _ptr(cells), len(cells),
+                               _ptr(offsets), _ptr(shares), m, _ptr(mask), _ptr(total), _ptr(weight))
+    if len(foreign_cells):
+        lib.lr_scene_points(kind, _ptr(param), _ptr(lut), _ptr(foreign), _ptr(foreign_shares),
+                            _ptr(foreign_cells), len(foreign_cells), _ptr(total), _ptr(weight))
 
 
 def _by_pixel(pix: np.ndarray, *others) -> list[np.ndarray]:
