@@ -143,7 +143,7 @@ class CellSamples:
     `foreign_shares` and `foreign_cells` (those of missing LEDs, given to the nearest LEDs there
     are). `delta` is δ times den.
 
-    CellSamples(layout, k) builds them (about 50 to 150 ms for the shipped layouts); `stored`, the
+    CellSamples(layout, k) builds them (about 30 to 80 ms for the shipped layouts); `stored`, the
     arrays() of an earlier build (samples_cache.py), skips that.
     """
 
@@ -231,14 +231,13 @@ class CellSamples:
         irr = np.flatnonzero(irregular)
         self.edge_cells = irr
         self.edge_mask = self._inside(self.centres[irr, None, :] + self.offsets[None])
-        f_cell = moved
         # a cell with no sample at all (possible only for a tiny k and a cell cut thin by the
         # edge) is sampled at its LED, so that it still shows the scene there
         count = np.zeros(cells, np.int64)
         count[irr] = self.edge_mask.sum(axis=1)
-        count += np.bincount(f_cell, minlength=cells)
+        count += np.bincount(moved, minlength=cells)
         empty = irr[count[irr] == 0]
-        self.foreign_cells = np.concatenate([f_cell, empty])
+        self.foreign_cells = np.concatenate([moved, empty])
         self.foreign = np.concatenate([f_pos, self.centres[empty]])
         self.foreign_shares = np.concatenate([f_share, np.ones(len(empty))])
 
