@@ -100,6 +100,17 @@ def scene_means(kind: int, param, lut, centres, regular, offsets, shares, edge_c
     the regular cells at centre + offsets, the edge cells' offsets where edge_mask is set, and the
     foreign samples one by one. The arrays must be C-contiguous in the types CellSamples.native_means
     gives (float64 positions and shares, int32 cell indices, uint8 mask)."""
+    # the kernel reads raw memory: a wrong type, shape or stride here is a bug in the caller
+    f64, i32 = np.dtype(np.float64), np.dtype(np.int32)
+    for a, t, shape in ((param, f64, None), (centres, f64, (len(centres), 2)), (regular, i32, None),
+                        (offsets, f64, (len(offsets), 2)), (shares, f64, (len(offsets),)),
+                        (edge_cells, i32, None), (edge_mask, np.dtype(np.uint8), (len(edge_cells), len(offsets))),
+                        (foreign, f64, (len(foreign_cells), 2)), (foreign_shares, f64, (len(foreign_cells),)),
+                        (foreign_cells, i32, None), (total, f64, (len(centres),)), (weight, f64, (len(centres),))):
+        assert a.dtype == t and a.flags.c_contiguous and (shape is None or a.shape == shape), (a.dtype, a.shape)
+    assert lut is None or (lut.dtype == f64 and lut.flags.c_contiguous)
+    for cells in (regular, edge_cells, foreign_cells):
+        assert not len(cells) or (0 <= cells.min() and cells.max() < len(centres))
     lib = library()
     m = len(offsets)
     for cells, mask in ((regular, None), (edge_cells, edge_mask)):
