@@ -14,8 +14,9 @@ Figures (best of --repeat):
   sample points' geometry, then the C evaluation), cold (no cached sample points) and warm (the
   sample points from their cache), against what the zone plate's source did before, measured in the
   same run: the scene drawn as a 2048 x 2048 raster and area-resampled onto the cells, cold (its
-  operator built) and warm (its operator from the operator cache); and the evaluation alone in ns
-  per sample, the C kernel against the numpy reference on the same samples.
+  operator built) and warm (its operator from the operator cache); the sample points' geometry
+  alone (CellSamples built, k = default_k); and the evaluation alone in ns per sample, the C kernel
+  against the numpy reference on the same samples.
 """
 from __future__ import annotations
 
@@ -57,6 +58,8 @@ def pattern_build(layout_name: str, repeat: int) -> list[dict]:
     from latpanel.resample.cache import OperatorCache
 
     layout = load_layout(resolve(layout_name))
+    k = cell_sampling.default_k(layout)
+    t_geometry = best_of(lambda: cell_sampling.CellSamples(layout, k), repeat)
     out = []
     with tempfile.TemporaryDirectory() as tmp:
         fresh = iter(range(10 ** 6))
@@ -74,6 +77,10 @@ def pattern_build(layout_name: str, repeat: int) -> list[dict]:
             new(warm_samples), old(warm_ops)  # builds the C library, fills both caches
             t_cold = best_of(lambda: new(SamplesCache(Path(tmp) / f"cold{next(fresh)}")), repeat)
             t_warm = best_of(lambda: new(warm_samples), repeat)
+            if pattern == "zoneplate":
+                out.append(record(f"cell_samples_geometry_{layout_name}", t_geometry * 1000, "ms",
+                                  "the zoneplate's build with the sample points read from their cache, same run",
+                                  t_warm * 1000, t_geometry / t_warm))
             t_old_cold = best_of(lambda: old(None), repeat)
             t_old_warm = best_of(lambda: old(warm_ops), repeat)
             # the evaluation alone, per sample: the C kernel against the numpy reference
